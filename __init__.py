@@ -1,0 +1,3 @@
+"""morphoplast: MorphoNAS developmental genomes, plastic controllers, population-scale studies."""
+
+__version__ = "0.1.0"
