@@ -1,0 +1,341 @@
+"""Compiled development (spec section 2): the grid state as arrays, advanced by numba kernels.
+
+:func:`develop` grows a genome into :class:`~.network.Connections`; :func:`develop_snapshots`
+does the same while recording the state at chosen steps. Both run the same kernels
+(:func:`advance`), checked against the plain version in :mod:`.reference`.
+
+Float64 arithmetic follows the reference operation by operation (no fast-math, no FMA):
+development is a long chain of threshold comparisons, so one ulp can grow another network.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .genome import Genome, shuffled
+from .network import Connections
+from .reference import NEIGHBOURS, morphogen_roles
+
+_NEIGHBOURS = np.array(NEIGHBOURS, dtype=np.int64)
+
+
+@dataclass
+class GridState:
+    """Everything development carries from one step to the next. Cell ids index the arrays."""
+
+    step: int
+    morphogens: np.ndarray  # (n, X, Y) float64
+    neuron: np.ndarray  # (X, Y) cell id of the neuron there, 0 = none
+    progenitor: np.ndarray  # (X, Y) cell id of the progenitor there, 0 = none
+    position: np.ndarray  # (X*Y + 1, 2) grid position of cell id
+    axon: np.ndarray  # (X*Y + 1, L, 2) axon positions of neuron id, [0] = soma
+    axon_len: np.ndarray  # (X*Y + 1,) axon length, 0 = not a neuron
+    counters: np.ndarray  # [next cell id, number of connection events]
+    event_source: np.ndarray  # connection events in order; a repeated pair overwrites
+    event_target: np.ndarray
+    event_weight: np.ndarray
+
+    @classmethod
+    def start(cls, genome: Genome) -> GridState:
+        X, Y, n = genome.size_x, genome.size_y, genome.num_morphogens
+        cells = X * Y + 1
+        state = cls(
+            step=0,
+            morphogens=np.zeros((n, X, Y)),
+            neuron=np.zeros((X, Y), dtype=np.int64),
+            progenitor=np.zeros((X, Y), dtype=np.int64),
+            position=np.zeros((cells, 2), dtype=np.int64),
+            axon=np.zeros((cells, genome.max_axon_length, 2), dtype=np.int64),
+            axon_len=np.zeros(cells, dtype=np.int64),
+            counters=np.array([2, 0], dtype=np.int64),
+            event_source=np.zeros(64, dtype=np.int64),
+            event_target=np.zeros(64, dtype=np.int64),
+            event_weight=np.zeros(64),
+        )
+        state.progenitor[X // 2, Y // 2] = 1
+        state.position[1] = (X // 2, Y // 2)
+        return state
+
+    @property
+    def n_events(self) -> int:
+        return int(self.counters[1])
+
+    def neuron_ids(self) -> np.ndarray:
+        return np.flatnonzero(self.axon_len).astype(np.int64)
+
+    def copy(self) -> GridState:
+        return GridState(
+            self.step, *(getattr(self, f).copy() for f in _ARRAY_FIELDS)
+        )
+
+
+_ARRAY_FIELDS = (
+    "morphogens",
+    "neuron",
+    "progenitor",
+    "position",
+    "axon",
+    "axon_len",
+    "counters",
+    "event_source",
+    "event_target",
+    "event_weight",
+)
+
+
+# -- kernels ------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def secrete(M, progenitor, neuron, progenitor_rates, neuron_rates):
+    n, X, Y = M.shape
+    for k in range(n):
+        for x in range(X):
+            for y in range(Y):
+                a = progenitor_rates[k] if progenitor[x, y] else 0.0
+                b = neuron_rates[k] if neuron[x, y] else 0.0
+                M[k, x, y] = min(1.0, M[k, x, y] + (a + b))
+
+
+@numba.njit(cache=True)
+def inhibit(M, inhibition):
+    n, X, Y = M.shape
+    for i in range(n):
+        for j in range(n):
+            c = inhibition[i, j]
+            if i != j and c > 0.0:
+                for x in range(X):
+                    for y in range(Y):
+                        M[i, x, y] = M[i, x, y] * (1.0 - c * M[j, x, y])
+
+
+@numba.njit(cache=True)
+def convolve_wrap(field, kernel, out):
+    """``scipy.signal.convolve2d(field, kernel, mode="same", boundary="wrap")``, same sum order."""
+    X, Y = field.shape
+    for x in range(X):
+        for y in range(Y):
+            s = 0.0
+            for a in range(3):
+                for b in range(3):
+                    s += kernel[a, b] * field[(x + 1 - a) % X, (y + 1 - b) % Y]
+            out[x, y] = s
+
+
+@numba.njit(cache=True)
+def diffuse(M, kernels, rate, scratch):
+    for k in range(M.shape[0]):
+        convolve_wrap(M[k], kernels[k], scratch)
+        M[k] = (1.0 - rate) * M[k] + rate * scratch
+
+
+@numba.njit(cache=True)
+def divide(division, threshold, progenitor, neuron, position, counters):
+    X, Y = division.shape
+    occupied = (progenitor > 0) | (neuron > 0)
+    chosen = np.empty((X * Y, 2), dtype=np.int64)
+    n_chosen = 0
+    for x in range(X):
+        for y in range(Y):
+            if progenitor[x, y] and division[x, y] > threshold:
+                best_x = -1
+                best_y = -1
+                best_value = -np.inf
+                for d in range(8):
+                    px = (x + _NEIGHBOURS[d, 0]) % X
+                    py = (y + _NEIGHBOURS[d, 1]) % Y
+                    if not occupied[px, py] and division[px, py] > best_value:
+                        best_x, best_y, best_value = px, py, division[px, py]
+                if best_x >= 0:
+                    chosen[n_chosen, 0] = best_x
+                    chosen[n_chosen, 1] = best_y
+                    n_chosen += 1
+    for c in range(n_chosen):
+        px, py = chosen[c, 0], chosen[c, 1]
+        if progenitor[px, py] == 0 and neuron[px, py] == 0:
+            cell = counters[0]
+            progenitor[px, py] = cell
+            position[cell, 0] = px
+            position[cell, 1] = py
+            counters[0] = cell + 1
+
+
+@numba.njit(cache=True)
+def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len):
+    X, Y = differentiation.shape
+    for x in range(X):
+        for y in range(Y):
+            cell = progenitor[x, y]
+            if cell and differentiation[x, y] > threshold:
+                progenitor[x, y] = 0
+                neuron[x, y] = cell
+                axon[cell, 0, 0] = x
+                axon[cell, 0, 1] = y
+                axon_len[cell] = 1
+
+
+@numba.njit(cache=True)
+def connection_weight(Mw, source_pos, target_pos):
+    """max(0.01, Mw/(1+d)), replaced by max(0.01, Mw/S) when the neighbourhood sum S > 0."""
+    X, Y = Mw.shape
+    tx, ty = target_pos[0], target_pos[1]
+    dx = source_pos[0] - tx
+    dy = source_pos[1] - ty
+    w = max(0.01, Mw[tx, ty] / (1.0 + np.sqrt(dx * dx + dy * dy)))
+    s = 0.0
+    for d in range(8):
+        s += Mw[(tx + _NEIGHBOURS[d, 0]) % X, (ty + _NEIGHBOURS[d, 1]) % Y]
+    if s > 0.0:
+        w = max(0.01, Mw[tx, ty] / s)
+    return w
+
+
+@numba.njit(cache=True)
+def _record_event(events_src, events_tgt, events_w, counters, source, target, weight):
+    """Append a connection event, growing the buffers by doubling when full."""
+    k = counters[1]
+    if k == events_src.size:
+        events_src = np.concatenate((events_src, np.zeros_like(events_src)))
+        events_tgt = np.concatenate((events_tgt, np.zeros_like(events_tgt)))
+        events_w = np.concatenate((events_w, np.zeros_like(events_w)))
+    events_src[k] = source
+    events_tgt[k] = target
+    events_w[k] = weight
+    counters[1] = k + 1
+    return events_src, events_tgt, events_w
+
+
+@numba.njit(cache=True)
+def grow_axons(guidance, connect, Mw, growth_threshold, connect_threshold, neuron, position,
+               axon, axon_len, counters, events_src, events_tgt, events_w):
+    X, Y = guidance.shape
+    max_len = axon.shape[1]
+    for cell in range(1, counters[0]):
+        length = axon_len[cell]
+        if length == 0:
+            continue
+        tx, ty = axon[cell, length - 1, 0], axon[cell, length - 1, 1]
+        if length > 1:
+            target = neuron[tx, ty]
+            if target and connect[tx, ty] >= connect_threshold:
+                w = connection_weight(Mw, position[cell], position[target])
+                events_src, events_tgt, events_w = _record_event(
+                    events_src, events_tgt, events_w, counters, cell, target, w
+                )
+                axon_len[cell] = 1
+                continue
+        if length < max_len:
+            best_x = -1
+            best_y = -1
+            best_value = -np.inf
+            for d in range(8):
+                px = (tx + _NEIGHBOURS[d, 0]) % X
+                py = (ty + _NEIGHBOURS[d, 1]) % Y
+                on_axon = False
+                for i in range(length):
+                    if axon[cell, i, 0] == px and axon[cell, i, 1] == py:
+                        on_axon = True
+                        break
+                value = guidance[px, py]
+                if not on_axon and value >= growth_threshold and value > best_value:
+                    best_x, best_y, best_value = px, py, value
+            if best_x >= 0:
+                axon[cell, length, 0] = best_x
+                axon[cell, length, 1] = best_y
+                axon_len[cell] = length + 1
+    return events_src, events_tgt, events_w
+
+
+@numba.njit(cache=True)
+def advance(n_steps, M, neuron, progenitor, position, axon, axon_len, counters,
+            events_src, events_tgt, events_w, progenitor_rates, neuron_rates, inhibition,
+            kernels, diffusion_rate, division_threshold, differentiation_threshold,
+            growth_threshold, connect_threshold, roles):
+    """Run ``n_steps`` development steps in place; returns the (maybe regrown) event buffers."""
+    div, dif, guide, conn, wgt = roles[0], roles[1], roles[2], roles[3], roles[4]
+    scratch = np.empty(M.shape[1:])
+    for _ in range(n_steps):
+        secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
+        inhibit(M, inhibition)
+        diffuse(M, kernels, diffusion_rate, scratch)
+        divide(M[div], division_threshold, progenitor, neuron, position, counters)
+        differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
+        events_src, events_tgt, events_w = grow_axons(
+            M[guide], M[conn], M[wgt], growth_threshold, connect_threshold, neuron, position,
+            axon, axon_len, counters, events_src, events_tgt, events_w,
+        )
+    return events_src, events_tgt, events_w
+
+
+# -- drivers ------------------------------------------------------------------------------
+def step(state: GridState, genome: Genome, n_steps: int = 1) -> GridState:
+    """Advance ``state`` by ``n_steps`` growth steps (in place; also returned)."""
+    n_steps = min(n_steps, genome.max_growth_steps - state.step)
+    if n_steps <= 0:
+        return state
+    g = genome
+    state.event_source, state.event_target, state.event_weight = advance(
+        n_steps, state.morphogens, state.neuron, state.progenitor, state.position, state.axon,
+        state.axon_len, state.counters, state.event_source, state.event_target,
+        state.event_weight, g.progenitor_secretion_rates, g.neuron_secretion_rates,
+        g.inhibition_matrix, g.diffusion_patterns, g.diffusion_rate, g.division_threshold,
+        g.cell_differentiation_threshold, g.axon_growth_threshold, g.axon_connect_threshold,
+        np.array(morphogen_roles(g.num_morphogens), dtype=np.int64),
+    )
+    state.step += n_steps
+    return state
+
+
+def final_weights(state: GridState) -> dict[tuple[int, int], float]:
+    """The last weight of every connected (source, target) pair."""
+    k = state.n_events
+    return dict(
+        zip(
+            zip(state.event_source[:k].tolist(), state.event_target[:k].tolist(), strict=True),
+            state.event_weight[:k].tolist(),
+            strict=True,
+        )
+    )
+
+
+def finish(state: GridState, genome: Genome) -> Connections:
+    """The final self-connection step (spec section 2) and the network's arrays."""
+    weights = final_weights(state)
+    neuron_ids = state.neuron_ids()
+    _, _, _, conn, wgt = morphogen_roles(genome.num_morphogens)
+    fraction = genome.self_connect_isolated_neurons_fraction
+    if fraction > 0:
+        has_input = {target for (_, target) in weights}
+        isolated = [int(c) for c in neuron_ids if int(c) not in has_input]
+        count = int(len(isolated) * fraction)
+        for cell in shuffled(isolated, genome.development_seed())[:count]:
+            x, y = state.position[cell]
+            if state.morphogens[conn, x, y] >= genome.axon_connect_threshold:
+                weights[(cell, cell)] = max(0.01, float(state.morphogens[wgt, x, y]))
+    pairs = sorted(weights)
+    return Connections(
+        neuron_ids=neuron_ids,
+        positions=state.position[neuron_ids].copy(),
+        source=np.array([p[0] for p in pairs], dtype=np.int64),
+        target=np.array([p[1] for p in pairs], dtype=np.int64),
+        weight=np.array([weights[p] for p in pairs], dtype=np.float64),
+    )
+
+
+def develop(genome: Genome) -> Connections:
+    """Grow ``genome`` into its network."""
+    state = step(GridState.start(genome), genome, genome.max_growth_steps)
+    return finish(state, genome)
+
+
+def develop_snapshots(genome: Genome, steps: list[int]) -> tuple[Connections, list[GridState]]:
+    """Grow ``genome``, keeping a copy of the grid after each of ``steps`` (1-based; the
+    last step of development is ``genome.max_growth_steps``)."""
+    state = GridState.start(genome)
+    snapshots = []
+    for target in sorted(set(min(max(s, 0), genome.max_growth_steps) for s in steps)):
+        step(state, genome, target - state.step)
+        snapshots.append(state.copy())
+    step(state, genome, genome.max_growth_steps - state.step)
+    return finish(state, genome), snapshots

@@ -1,0 +1,133 @@
+"""The developed network as plain arrays, and the controller graph read off it (spec section 3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+
+@dataclass(frozen=True, eq=False)
+class Connections:
+    """What development produces: neurons (ids ascending, grid positions) and weighted edges.
+
+    Edges are sorted by (source, target); ids are MorphoNAS cell ids (1-based).
+    """
+
+    neuron_ids: np.ndarray
+    positions: np.ndarray
+    source: np.ndarray
+    target: np.ndarray
+    weight: np.ndarray
+
+    @property
+    def n_neurons(self) -> int:
+        return int(self.neuron_ids.size)
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.source.size)
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """A controller: N neurons (state index = rank of id), E edges pre -> post, I/O indices."""
+
+    neuron_ids: np.ndarray  # (N,) ascending cell ids
+    pre: np.ndarray  # (E,) state index of each edge's source
+    post: np.ndarray  # (E,) state index of each edge's target
+    weight: np.ndarray  # (E,) float64 developed weight
+    diameter: int
+    inputs: np.ndarray  # state indices written with the observation
+    outputs: np.ndarray  # state indices read for the action (ascending id)
+    positions: np.ndarray | None = None
+
+    @property
+    def n_neurons(self) -> int:
+        return int(self.neuron_ids.size)
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.pre.size)
+
+    @property
+    def thinking_steps(self) -> int:
+        return self.diameter + 2
+
+    @property
+    def input_ids(self) -> list[int]:
+        return self.neuron_ids[self.inputs].tolist()
+
+    @property
+    def output_ids(self) -> list[int]:
+        return self.neuron_ids[self.outputs].tolist()
+
+    def edges(self) -> list[list[Any]]:
+        """[source_id, target_id, weight] sorted, as the reference lists them."""
+        ids = self.neuron_ids
+        rows = sorted(zip(ids[self.pre].tolist(), ids[self.post].tolist(), self.weight.tolist(),
+                          strict=True))
+        return [list(r) for r in rows]
+
+    def to_record(self) -> dict[str, Any]:
+        """The JSON record of ``morphoplast develop`` (the golden data's network fields)."""
+        return {
+            "n_neurons": self.n_neurons,
+            "n_edges": self.n_edges,
+            "neuron_ids": self.neuron_ids.tolist(),
+            "edges": self.edges(),
+            "diameter": self.diameter,
+            "thinking_steps": self.thinking_steps,
+            "input_ids": self.input_ids,
+            "output_ids": self.output_ids,
+        }
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any], input_dim: int, output_dim: int) -> Network:
+        """Rebuild from a ``develop`` record (or golden line): ids and edges are enough."""
+        ids = np.asarray(record["neuron_ids"], dtype=np.int64)
+        edges = record["edges"]
+        conn = Connections(
+            neuron_ids=ids,
+            positions=np.zeros((ids.size, 2), dtype=np.int64),
+            source=np.array([e[0] for e in edges], dtype=np.int64),
+            target=np.array([e[1] for e in edges], dtype=np.int64),
+            weight=np.array([e[2] for e in edges], dtype=np.float64),
+        )
+        return controller_network(conn, input_dim, output_dim)
+
+
+def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:
+    """Longest finite shortest-path length (in edges) over ordered pairs; 0 with no edges."""
+    if pre.size == 0:
+        return 0
+    graph = csr_matrix((np.ones(pre.size), (pre, post)), shape=(n, n))
+    dist = shortest_path(graph, method="D", directed=True, unweighted=True)
+    finite = dist[np.isfinite(dist)]
+    return int(finite.max()) if finite.size else 0
+
+
+def controller_network(conn: Connections, input_dim: int, output_dim: int) -> Network:
+    """Read the controller off developed connections (spec section 3)."""
+    ids = conn.neuron_ids
+    index = {int(c): i for i, c in enumerate(ids)}
+    pre = np.array([index[int(s)] for s in conn.source], dtype=np.int64)
+    post = np.array([index[int(t)] for t in conn.target], dtype=np.int64)
+    n = ids.size
+    in_degree = np.bincount(post, minlength=n)
+    # smallest in-degree first, ties by ascending id (= ascending state index)
+    inputs = np.lexsort((np.arange(n), in_degree))[:input_dim]
+    outputs = np.arange(max(n - output_dim, 0), n)
+    return Network(
+        neuron_ids=ids,
+        pre=pre,
+        post=post,
+        weight=np.asarray(conn.weight, dtype=np.float64),
+        diameter=hop_diameter(n, pre, post),
+        inputs=inputs.astype(np.int64),
+        outputs=outputs.astype(np.int64),
+        positions=conn.positions,
+    )
