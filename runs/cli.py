@@ -1,2 +1,95 @@
-def main():
-    print("morphoplast")
+"""``morphoplast <command> key=value ...``: every command is a Hydra config plus overrides.
+
+The config of command ``X`` is ``conf/X.yaml`` (with its defaults list); arguments are
+ordinary Hydra overrides (``task=acrobot``, ``seeds=[1,2,3]``, ``+extra=1``). A bad
+override, an unknown key or a missing required value stops the command before any work
+with one line naming the problem, and exit status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from omegaconf import DictConfig, OmegaConf
+
+# command -> (module under morphoplast.runs, function taking the composed config)
+COMMANDS = {
+    "develop": ("develop", "develop_command", "grow genomes into networks (JSONL)"),
+    "show": ("develop", "show_command", "draw a genome's development (PNG)"),
+    "evaluate": ("evaluate", "evaluate_command", "evaluate genomes on a task (JSONL)"),
+    "campaign": ("campaign", "campaign_command", "run a GA campaign (conditions x seeds)"),
+    "compare": ("compare", "compare_command", "compare a campaign's conditions (report)"),
+    "pool": ("pool", "pool_command", "sample, develop and stratify a network pool"),
+    "sweep": ("sweep", "sweep_command", "evaluate a pool over a plasticity grid"),
+    "analyze": ("analyze", "analyze_command", "statistics and figures of a sweep"),
+}
+
+
+class UsageError(Exception):
+    """Bad command line or configuration; reported in one line with exit status 2."""
+
+
+def compose(command: str, overrides: list[str]) -> DictConfig:
+    """The composed config of ``command`` with ``overrides`` applied, fully resolved."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        with initialize_config_module(config_module="morphoplast.conf", version_base="1.3"):
+            cfg = hydra_compose(config_name=command, overrides=overrides)
+        missing = sorted(OmegaConf.missing_keys(cfg))
+        if missing:
+            raise UsageError(
+                "missing required option(s): "
+                + ", ".join(f"{k}=..." for k in missing)
+            )
+        OmegaConf.resolve(cfg)
+    except (HydraException, OmegaConfBaseException) as exc:
+        message = str(exc).strip().splitlines()[0]
+        raise UsageError(message) from None
+    return cfg
+
+
+def usage() -> str:
+    lines = ["usage: morphoplast <command> [key=value ...]", "", "commands:"]
+    lines += [f"  {name:<10} {help_}" for name, (_, _, help_) in COMMANDS.items()]
+    lines += ["", "Show a command's options: morphoplast <command> --cfg"]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    command, overrides = argv[0], argv[1:]
+    if command not in COMMANDS:
+        print(f"morphoplast: unknown command {command!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    show_config = "--cfg" in overrides
+    overrides = [o for o in overrides if o != "--cfg"]
+    try:
+        cfg = compose(command, overrides) if not show_config else None
+        if show_config:
+            from hydra import compose as hydra_compose
+            from hydra import initialize_config_module
+
+            with initialize_config_module(config_module="morphoplast.conf", version_base="1.3"):
+                print(OmegaConf.to_yaml(hydra_compose(config_name=command, overrides=overrides)))
+            return 0
+        module, function, _ = COMMANDS[command]
+        run = getattr(importlib.import_module(f"morphoplast.runs.{module}"), function)
+        return int(run(cfg) or 0)
+    except UsageError as exc:
+        print(f"morphoplast {command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("morphoplast: interrupted; finished work is kept, rerun to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

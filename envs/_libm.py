@@ -1,0 +1,72 @@
+"""The C math library's ``cos``, ``sin`` and ``pow``, callable from numba, opaque to LLVM.
+
+gymnasium's classic-control physics calls ``numpy.cos``/``numpy.sin`` on float64
+scalars (glibc ``cos``/``sin`` here) and squares with ``x**2`` on NumPy and
+Python floats, which is C ``pow(x, 2.0)``.  ``pow(x, 2.0)`` is *not* always
+``x * x``: glibc's ``pow`` misrounds about one argument in a thousand (an
+exact square lying very close to a rounding midpoint), so a twin must call
+the same ``pow``.
+
+Inside numba that is harder than it looks: ``x ** 2`` becomes ``x * x`` and
+LLVM rewrites ``llvm.pow(x, 2.0)`` to ``x * x`` as soon as it can see the
+constant exponent, and with SVML installed numba would vectorise ``math.cos``
+to a different implementation.  So the three functions are bound to private
+symbol names (``morphoplast_libm_*``) that LLVM knows nothing about: a call
+to them is a plain call into libm, never folded, contracted or vectorised.
+The symbols are registered with llvmlite at import, before any code that uses
+them is compiled or loaded from numba's cache.
+"""
+
+import ctypes
+import ctypes.util
+
+import llvmlite.binding as llvm
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+_LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
+
+
+def _register(name: str) -> str:
+    """Expose libm's ``name`` to numba-compiled code under a private symbol name."""
+    symbol = f"morphoplast_libm_{name}"
+    llvm.add_symbol(symbol, ctypes.cast(getattr(_LIBM, name), ctypes.c_void_p).value)
+    return symbol
+
+
+_COS = _register("cos")
+_SIN = _register("sin")
+_POW = _register("pow")
+
+
+def _call_double(symbol: str, n_args: int):
+    """Codegen for ``double symbol(double, ...)``; pure, so LLVM may still CSE repeated calls."""
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.DoubleType(), [ir.DoubleType()] * n_args)
+        fn = cgutils.get_or_insert_function(builder.module, fnty, symbol)
+        fn.attributes.add("nounwind")
+        fn.attributes.add("readnone")
+        return builder.call(fn, args)
+
+    return codegen
+
+
+@intrinsic
+def libm_cos(typingctx, x):
+    """C ``cos(x)`` on float64 (what ``numpy.cos`` computes for a float64 scalar here)."""
+    return types.float64(types.float64), _call_double(_COS, 1)
+
+
+@intrinsic
+def libm_sin(typingctx, x):
+    """C ``sin(x)`` on float64 (what ``numpy.sin`` computes for a float64 scalar here)."""
+    return types.float64(types.float64), _call_double(_SIN, 1)
+
+
+@intrinsic
+def libm_pow(typingctx, x, y):
+    """C ``pow(x, y)``: what ``x ** y`` computes for NumPy/Python float64 scalars."""
+    return types.float64(types.float64, types.float64), _call_double(_POW, 2)

@@ -1,0 +1,68 @@
+"""``morphoplast develop`` and ``morphoplast show``."""
+
+from __future__ import annotations
+
+import sys
+
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+from ..development import GenomeError, grow_network
+from ..envs.tasks import task_spec
+from .cli import UsageError
+from .records import InputError, atomic_output, error_record, genome_of, read_records, write_jsonl_line
+
+
+def _task(cfg: DictConfig):
+    try:
+        return task_spec(cfg.task)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _records(path: str):
+    try:
+        return read_records(path)
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def develop_command(cfg: DictConfig) -> int:
+    """One JSONL line per input record, in input order; bad records become error lines."""
+    spec = _task(cfg)
+    records = _records(cfg.input)
+    failures = 0
+    with atomic_output(cfg.out) as out:
+        for line, record in tqdm(records, desc="develop", unit="genome", disable=None,
+                                 file=sys.stderr):
+            try:
+                net = grow_network(genome_of(record), spec.obs_dim, spec.n_actions)
+                write_jsonl_line(out, net.to_record())
+            except GenomeError as exc:
+                failures += 1
+                write_jsonl_line(out, error_record(line, exc))
+    if failures:
+        print(f"develop: {failures} of {len(records)} input line(s) failed; "
+              f"see their error lines in {cfg.out}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def show_command(cfg: DictConfig) -> int:
+    """PNG of one genome's development (the first record of the input, or ``line=K``)."""
+    from ..development.show import development_figure
+
+    spec = _task(cfg)
+    records = _records(cfg.input)
+    chosen = [r for r in records if r[0] == cfg.line] if cfg.line else records[:1]
+    if not chosen:
+        raise UsageError(f"input has no line {cfg.line}")
+    line, record = chosen[0]
+    try:
+        genome = genome_of(record)
+    except GenomeError as exc:
+        raise UsageError(f"line {line}: {exc}") from None
+    conn = development_figure(genome, spec.obs_dim, spec.n_actions, cfg.out,
+                              steps=tuple(cfg.steps))
+    print(f"wrote {cfg.out}: {conn.n_neurons} neurons, {conn.n_edges} connections")
+    return 0
