@@ -263,7 +263,7 @@ def _validate(g: Genome) -> None:
         if bad.any():
             index = tuple(int(i) for i in np.argwhere(bad)[0])
             raise GenomeError(
-                f"genome field {name!r}: entry {index} = {arr[index]!r} is outside [0, 1]"
+                f"genome field {name!r}: entry {index} = {float(arr[index])!r} is outside [0, 1]"
             )
 
 
@@ -378,11 +378,17 @@ def _decode_int(u: float, lo: int, mid: int, hi: int) -> int:
 
 
 def encode(genome: Genome) -> np.ndarray:
-    """The flat [0, 1] gene vector (spec section 1)."""
+    """The flat [0, 1] gene vector (spec section 1).
+
+    Integer genes outside their (min, max) scale clamp to it, so e.g. a 9-wide grid (which
+    mutation can produce) encodes as 10: the vector is exact only within those ranges.
+    """
     head = []
     for name in FLAT_SCALARS:
         value = getattr(genome, name)
-        head.append(_encode_int(value, *INT_GENE_SCALES[name]) if name in INT_GENE_SCALES else value)
+        head.append(
+            _encode_int(value, *INT_GENE_SCALES[name]) if name in INT_GENE_SCALES else value
+        )
     return np.concatenate(
         [
             np.asarray(head, dtype=np.float64),

@@ -67,9 +67,7 @@ class GridState:
         return np.flatnonzero(self.axon_len).astype(np.int64)
 
     def copy(self) -> GridState:
-        return GridState(
-            self.step, *(getattr(self, f).copy() for f in _ARRAY_FIELDS)
-        )
+        return GridState(self.step, *(getattr(self, f).copy() for f in _ARRAY_FIELDS))
 
 
 _ARRAY_FIELDS = (
@@ -207,8 +205,21 @@ def _record_event(events_src, events_tgt, events_w, counters, source, target, we
 
 
 @numba.njit(cache=True)
-def grow_axons(guidance, connect, Mw, growth_threshold, connect_threshold, neuron, position,
-               axon, axon_len, counters, events_src, events_tgt, events_w):
+def grow_axons(
+    guidance,
+    connect,
+    Mw,
+    growth_threshold,
+    connect_threshold,
+    neuron,
+    position,
+    axon,
+    axon_len,
+    counters,
+    events_src,
+    events_tgt,
+    events_w,
+):
     X, Y = guidance.shape
     max_len = axon.shape[1]
     for cell in range(1, counters[0]):
@@ -248,10 +259,29 @@ def grow_axons(guidance, connect, Mw, growth_threshold, connect_threshold, neuro
 
 
 @numba.njit(cache=True)
-def advance(n_steps, M, neuron, progenitor, position, axon, axon_len, counters,
-            events_src, events_tgt, events_w, progenitor_rates, neuron_rates, inhibition,
-            kernels, diffusion_rate, division_threshold, differentiation_threshold,
-            growth_threshold, connect_threshold, roles):
+def advance(
+    n_steps,
+    M,
+    neuron,
+    progenitor,
+    position,
+    axon,
+    axon_len,
+    counters,
+    events_src,
+    events_tgt,
+    events_w,
+    progenitor_rates,
+    neuron_rates,
+    inhibition,
+    kernels,
+    diffusion_rate,
+    division_threshold,
+    differentiation_threshold,
+    growth_threshold,
+    connect_threshold,
+    roles,
+):
     """Run ``n_steps`` development steps in place; returns the (maybe regrown) event buffers."""
     div, dif, guide, conn, wgt = roles[0], roles[1], roles[2], roles[3], roles[4]
     scratch = np.empty(M.shape[1:])
@@ -262,8 +292,19 @@ def advance(n_steps, M, neuron, progenitor, position, axon, axon_len, counters,
         divide(M[div], division_threshold, progenitor, neuron, position, counters)
         differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
         events_src, events_tgt, events_w = grow_axons(
-            M[guide], M[conn], M[wgt], growth_threshold, connect_threshold, neuron, position,
-            axon, axon_len, counters, events_src, events_tgt, events_w,
+            M[guide],
+            M[conn],
+            M[wgt],
+            growth_threshold,
+            connect_threshold,
+            neuron,
+            position,
+            axon,
+            axon_len,
+            counters,
+            events_src,
+            events_tgt,
+            events_w,
         )
     return events_src, events_tgt, events_w
 
@@ -276,11 +317,26 @@ def step(state: GridState, genome: Genome, n_steps: int = 1) -> GridState:
         return state
     g = genome
     state.event_source, state.event_target, state.event_weight = advance(
-        n_steps, state.morphogens, state.neuron, state.progenitor, state.position, state.axon,
-        state.axon_len, state.counters, state.event_source, state.event_target,
-        state.event_weight, g.progenitor_secretion_rates, g.neuron_secretion_rates,
-        g.inhibition_matrix, g.diffusion_patterns, g.diffusion_rate, g.division_threshold,
-        g.cell_differentiation_threshold, g.axon_growth_threshold, g.axon_connect_threshold,
+        n_steps,
+        state.morphogens,
+        state.neuron,
+        state.progenitor,
+        state.position,
+        state.axon,
+        state.axon_len,
+        state.counters,
+        state.event_source,
+        state.event_target,
+        state.event_weight,
+        g.progenitor_secretion_rates,
+        g.neuron_secretion_rates,
+        g.inhibition_matrix,
+        g.diffusion_patterns,
+        g.diffusion_rate,
+        g.division_threshold,
+        g.cell_differentiation_threshold,
+        g.axon_growth_threshold,
+        g.axon_connect_threshold,
         np.array(morphogen_roles(g.num_morphogens), dtype=np.int64),
     )
     state.step += n_steps

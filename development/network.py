@@ -68,8 +68,9 @@ class Network:
     def edges(self) -> list[list[Any]]:
         """[source_id, target_id, weight] sorted, as the reference lists them."""
         ids = self.neuron_ids
-        rows = sorted(zip(ids[self.pre].tolist(), ids[self.post].tolist(), self.weight.tolist(),
-                          strict=True))
+        rows = sorted(
+            zip(ids[self.pre].tolist(), ids[self.post].tolist(), self.weight.tolist(), strict=True)
+        )
         return [list(r) for r in rows]
 
     def to_record(self) -> dict[str, Any]:

@@ -34,13 +34,21 @@ def draw_grid(ax, state: GridState, title: str) -> None:
         ax.plot([sx, tx], [sy, ty], color="white", lw=0.8, alpha=0.8)
     px, py = np.nonzero(state.progenitor)
     if px.size:  # progenitors: small grey squares, so early steps show the growing tissue
-        ax.scatter(px, py, marker="s", s=12, c="grey", edgecolors="white", linewidths=0.3,
-                   zorder=3)
+        ax.scatter(px, py, marker="s", s=12, c="grey", edgecolors="white", linewidths=0.3, zorder=3)
     if ids.size:
-        ax.scatter(pos[ids, 0], pos[ids, 1], marker="s", s=30, c="white", edgecolors="black",
-                   linewidths=0.4, zorder=3)
-    ax.set_title(f"{title}\n{ids.size} neurons, {len(final_weights(state))} connections",
-                 fontsize=9)
+        ax.scatter(
+            pos[ids, 0],
+            pos[ids, 1],
+            marker="s",
+            s=30,
+            c="white",
+            edgecolors="black",
+            linewidths=0.4,
+            zorder=3,
+        )
+    ax.set_title(
+        f"{title}\n{ids.size} neurons, {len(final_weights(state))} connections", fontsize=9
+    )
     ax.set_xticks([])
     ax.set_yticks([])
 
@@ -52,8 +60,12 @@ def draw_network(ax, net: Network, genome: Genome) -> None:
         if pre == post:
             ax.plot(*pos[pre], marker="o", ms=10, mfc="none", mec="grey", lw=0.5)
             continue
-        ax.annotate("", xy=pos[post], xytext=pos[pre],
-                    arrowprops={"arrowstyle": "->", "color": "grey", "lw": 0.6, "alpha": 0.7})
+        ax.annotate(
+            "",
+            xy=pos[post],
+            xytext=pos[pre],
+            arrowprops={"arrowstyle": "->", "color": "grey", "lw": 0.6, "alpha": 0.7},
+        )
     colours = np.full(net.n_neurons, "lightgrey", dtype=object)
     colours[net.inputs] = "tab:green"
     colours[net.outputs] = "tab:red"
@@ -67,14 +79,22 @@ def draw_network(ax, net: Network, genome: Genome) -> None:
     ax.set_xlim(-0.5, genome.size_x - 0.5)
     ax.set_ylim(-0.5, genome.size_y - 0.5)
     ax.set_aspect("equal")
-    ax.set_title(f"network: {net.n_neurons} neurons, {net.n_edges} edges,\n"
-                 f"diameter {net.diameter}, T = {net.thinking_steps}", fontsize=9)
+    ax.set_title(
+        f"network: {net.n_neurons} neurons, {net.n_edges} edges,\n"
+        f"diameter {net.diameter}, T = {net.thinking_steps}",
+        fontsize=9,
+    )
     ax.set_xticks([])
     ax.set_yticks([])
 
 
-def development_figure(genome: Genome, input_dim: int, output_dim: int, path: str | Path,
-                       steps: tuple[int, ...] = (2, 10)) -> Connections:
+def development_figure(
+    genome: Genome,
+    input_dim: int,
+    output_dim: int,
+    path: str | Path,
+    steps: tuple[int, ...] = (2, 10),
+) -> Connections:
     """Write the PNG; returns the developed connections."""
     last = genome.max_growth_steps
     shown = sorted({s for s in steps if s < last} | {last})

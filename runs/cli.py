@@ -13,6 +13,8 @@ import sys
 
 from omegaconf import DictConfig, OmegaConf
 
+from .errors import UsageError
+
 # command -> (module under morphoplast.runs, function taking the composed config)
 COMMANDS = {
     "develop": ("develop", "develop_command", "grow genomes into networks (JSONL)"),
@@ -24,10 +26,6 @@ COMMANDS = {
     "sweep": ("sweep", "sweep_command", "evaluate a pool over a plasticity grid"),
     "analyze": ("analyze", "analyze_command", "statistics and figures of a sweep"),
 }
-
-
-class UsageError(Exception):
-    """Bad command line or configuration; reported in one line with exit status 2."""
 
 
 def compose(command: str, overrides: list[str]) -> DictConfig:
@@ -43,8 +41,7 @@ def compose(command: str, overrides: list[str]) -> DictConfig:
         missing = sorted(OmegaConf.missing_keys(cfg))
         if missing:
             raise UsageError(
-                "missing required option(s): "
-                + ", ".join(f"{k}=..." for k in missing)
+                "missing required option(s): " + ", ".join(f"{k}=..." for k in missing)
             )
         OmegaConf.resolve(cfg)
     except (HydraException, OmegaConfBaseException) as exc:

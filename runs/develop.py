@@ -9,8 +9,15 @@ from tqdm import tqdm
 
 from ..development import GenomeError, grow_network
 from ..envs.tasks import task_spec
-from .cli import UsageError
-from .records import InputError, atomic_output, error_record, genome_of, read_records, write_jsonl_line
+from .errors import UsageError
+from .records import (
+    InputError,
+    atomic_output,
+    error_record,
+    genome_of,
+    read_records,
+    write_jsonl_line,
+)
 
 
 def _task(cfg: DictConfig):
@@ -33,8 +40,9 @@ def develop_command(cfg: DictConfig) -> int:
     records = _records(cfg.input)
     failures = 0
     with atomic_output(cfg.out) as out:
-        for line, record in tqdm(records, desc="develop", unit="genome", disable=None,
-                                 file=sys.stderr):
+        for line, record in tqdm(
+            records, desc="develop", unit="genome", disable=None, file=sys.stderr
+        ):
             try:
                 net = grow_network(genome_of(record), spec.obs_dim, spec.n_actions)
                 write_jsonl_line(out, net.to_record())
@@ -42,8 +50,11 @@ def develop_command(cfg: DictConfig) -> int:
                 failures += 1
                 write_jsonl_line(out, error_record(line, exc))
     if failures:
-        print(f"develop: {failures} of {len(records)} input line(s) failed; "
-              f"see their error lines in {cfg.out}", file=sys.stderr)
+        print(
+            f"develop: {failures} of {len(records)} input line(s) failed; "
+            f"see their error lines in {cfg.out}",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -62,7 +73,6 @@ def show_command(cfg: DictConfig) -> int:
         genome = genome_of(record)
     except GenomeError as exc:
         raise UsageError(f"line {line}: {exc}") from None
-    conn = development_figure(genome, spec.obs_dim, spec.n_actions, cfg.out,
-                              steps=tuple(cfg.steps))
+    conn = development_figure(genome, spec.obs_dim, spec.n_actions, cfg.out, steps=tuple(cfg.steps))
     print(f"wrote {cfg.out}: {conn.n_neurons} neurons, {conn.n_edges} connections")
     return 0

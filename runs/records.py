@@ -50,7 +50,9 @@ def read_records(path: str | Path) -> list[tuple[int, dict[str, Any] | Exception
         try:
             records.append((number, _as_object(json.loads(line))))
         except json.JSONDecodeError as exc:
-            records.append((number, GenomeError(f"malformed JSON: {exc.msg} at column {exc.colno}")))
+            records.append(
+                (number, GenomeError(f"malformed JSON: {exc.msg} at column {exc.colno}"))
+            )
     return records
 
 

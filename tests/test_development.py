@@ -1,0 +1,93 @@
+"""Development: every golden network, compiled engine vs plain reference, snapshots."""
+
+import numpy as np
+import pytest
+from golden import load_golden
+from morphoplast.development import Genome, develop, develop_snapshots, grow_network
+from morphoplast.development.grow import convolve_wrap
+from morphoplast.development.network import Network
+from morphoplast.development.reference import develop_reference
+from scipy.signal import convolve2d
+
+TASK_DIMS = {"cartpole": (4, 2), "acrobot": (6, 3), "acrobot_ns": (6, 3)}
+
+
+def assert_network_matches(record: dict, net: Network) -> None:
+    got = net.to_record()
+    fields = ["n_neurons", "n_edges", "neuron_ids"]
+    if record["n_neurons"] > 1:  # golden individuals with no network omit the rest
+        fields += ["diameter", "thinking_steps", "input_ids", "output_ids"]
+    for field in fields:
+        assert got[field] == record[field], field
+    want = np.array(record["edges"], dtype=float).reshape(-1, 3)
+    have = np.array(got["edges"], dtype=float).reshape(-1, 3)
+    assert (have[:, :2] == want[:, :2]).all(), "edge set"
+    assert np.abs(have[:, 2] - want[:, 2]).max(initial=0.0) <= 1e-12, "weights"
+
+
+def test_every_golden_cartpole_network():
+    for r in load_golden("cartpole_networks"):
+        assert_network_matches(r, grow_network(Genome.from_dict(r["genome"]), 4, 2))
+
+
+def test_every_golden_acrobot_network():
+    for r in load_golden("acrobot_networks"):
+        assert_network_matches(r, grow_network(Genome.from_dict(r["genome"]), 6, 3))
+
+
+def test_every_golden_ga_individual():
+    """4 and 5 morphogens, non-square grids, evolved step counts."""
+    records = load_golden("ga_individuals")
+    assert {r["genome"]["num_morphogens"] for r in records} >= {3, 4}
+    assert any(r["genome"]["size_x"] != r["genome"]["size_y"] for r in records)
+    for r in records:
+        dims = TASK_DIMS[r["task"]]
+        assert_network_matches(r, grow_network(Genome.from_dict(r["genome"]), *dims))
+
+
+@pytest.mark.parametrize(
+    "record",
+    [*load_golden("cartpole_networks")[:12:3], *load_golden("ga_individuals")[:12:4]],
+    ids=lambda r: str(r.get("network_id", r.get("run_seed"))),
+)
+def test_plain_reference_matches_compiled_engine(record):
+    g = Genome.from_dict(record["genome"])
+    a, b = develop_reference(g), develop(g)
+    assert (a.neuron_ids == b.neuron_ids).all()
+    assert (a.positions == b.positions).all()
+    assert (a.source == b.source).all() and (a.target == b.target).all()
+    assert (a.weight == b.weight).all()  # bit for bit: the same float64 operations
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 5), (2, 2), (3, 7), (10, 10), (13, 4)])
+def test_convolution_equals_scipy_wrap(shape):
+    rng = np.random.default_rng(sum(shape))
+    for _ in range(5):
+        field = rng.random(shape)
+        kernel = rng.random((3, 3))
+        kernel /= kernel.sum()
+        out = np.empty(shape)
+        convolve_wrap(field, kernel, out)
+        assert (out == convolve2d(field, kernel, mode="same", boundary="wrap")).all()
+
+
+def test_snapshots_follow_development():
+    g = Genome.from_dict(load_golden("cartpole_networks")[0]["genome"])
+    conn, snaps = develop_snapshots(g, [2, 10, g.max_growth_steps])
+    assert [s.step for s in snaps] == [2, 10, 200]
+    assert snaps[0].neuron_ids().size <= snaps[1].neuron_ids().size <= conn.n_neurons
+    assert (snaps[-1].neuron_ids() == conn.neuron_ids).all()
+    assert snaps[0].morphogens.shape == (3, 10, 10)
+    assert not np.array_equal(snaps[0].morphogens, snaps[1].morphogens)
+    final = develop(g)
+    assert (final.source == conn.source).all() and (final.weight == conn.weight).all()
+
+
+def test_tiny_grids_develop_without_error():
+    from morphoplast.development import random_genome
+
+    for sx, sy in [(1, 1), (1, 3), (2, 2)]:
+        g = random_genome(4, size_x=sx, size_y=sy, max_growth_steps=30)
+        a, b = develop_reference(g), develop(g)
+        assert (a.neuron_ids == b.neuron_ids).all() and (a.weight == b.weight).all()
+        assert a.n_neurons <= sx * sy
