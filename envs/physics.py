@@ -8,6 +8,7 @@ numba twins (``twins.params_for``) both go through ``apply_changes``, so they
 cannot disagree about a variant.
 """
 
+import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -104,7 +105,9 @@ def physics_model(env: Any) -> PhysicsModel:
     return PhysicsModel(adjustable=_numeric_attributes(env))
 
 
-def check_changes(model: PhysicsModel, changes: Mapping[str, float], where: str) -> dict[str, float]:
+def check_changes(
+    model: PhysicsModel, changes: Mapping[str, float], where: str
+) -> dict[str, float]:
     """``changes`` as a plain dict of floats; one ValueError naming every problem."""
     unknown = [name for name in changes if name not in model.adjustable]
     if unknown:
@@ -138,9 +141,13 @@ def apply_changes(env: Any, changes: Mapping[str, float]) -> None:
 
 def check_switch_step(switch_step: Any) -> int:
     """A 1-based step index: the first step that runs with the changed physics."""
-    if isinstance(switch_step, bool) or not isinstance(switch_step, int) or switch_step < 1:
+    if (
+        isinstance(switch_step, bool)
+        or not isinstance(switch_step, numbers.Integral)
+        or switch_step < 1
+    ):
         raise ValueError(f"switch_step must be an int >= 1, got {switch_step!r}")
-    return switch_step
+    return int(switch_step)
 
 
 class PhysicsSwitch(gym.Wrapper, gym.utils.RecordConstructorArgs):

@@ -1,4 +1,4 @@
-"""The two benchmark tasks and what the rest of the project needs to know about them (spec §3, §5)."""
+"""The two benchmark tasks and what the rest of the project needs to know (spec §3, §5)."""
 
 import bisect
 from dataclasses import dataclass
