@@ -15,6 +15,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from .errors import UsageError
 
+# `${range:42,62}` in a config: the seeds 42..61 without typing them out.
+OmegaConf.register_new_resolver("range", lambda a, b: list(range(int(a), int(b))), replace=True)
+
 # command -> (module under morphoplast.runs, function taking the composed config)
 COMMANDS = {
     "develop": ("develop", "develop_command", "grow genomes into networks (JSONL)"),

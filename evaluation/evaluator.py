@@ -1,0 +1,230 @@
+"""The evaluator: a network x a batch of plasticity points x a list of seeds -> episodes.
+
+Every other part of the project (GA fitness, sweeps, controls, ``morphoplast evaluate``)
+calls :func:`evaluate`. Points with eta = 0 are the frozen network whatever their lambda or
+protocol, so they are run once and shared (the baseline costs one point, not one per
+grid point). ``backend="gym"`` runs the same episodes on the real gymnasium environments
+with the plain NumPy controller (the oracle; slow).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import product
+from typing import Any
+
+import numpy as np
+
+from ..controller import prepare_matvec
+from ..development.network import Network
+from ..envs.physics import make_env
+from ..envs.tasks import TaskSpec, task_spec
+from ..envs.twins import initial_states, variant_params
+from ..plasticity.rules import ALWAYS, get_rule, protocol_code
+from . import rollout as R
+
+DEFAULT_SEEDS = tuple(range(42, 62))
+
+
+@dataclass(frozen=True)
+class Points:
+    """P plasticity settings: eta, lambda (``decay``) and protocol code per point."""
+
+    eta: np.ndarray
+    decay: np.ndarray
+    protocol: np.ndarray
+
+    def __post_init__(self) -> None:
+        eta = np.atleast_1d(np.asarray(self.eta, dtype=np.float64))
+        decay = np.atleast_1d(np.asarray(self.decay, dtype=np.float64))
+        protocol = np.broadcast_to(np.asarray(self.protocol, dtype=np.int64), eta.shape).copy()
+        if eta.shape != decay.shape or eta.ndim != 1:
+            raise ValueError(f"eta {eta.shape} and decay {decay.shape} must be equal 1-D")
+        if not (np.isfinite(eta).all() and np.isfinite(decay).all()):
+            raise ValueError("eta and decay must be finite")
+        object.__setattr__(self, "eta", eta)
+        object.__setattr__(self, "decay", decay)
+        object.__setattr__(self, "protocol", protocol)
+
+    @classmethod
+    def grid(cls, etas, decays, protocol: str = "always") -> Points:
+        """The eta x decay product, eta-major (the published grid order)."""
+        pairs = list(product([float(e) for e in etas], [float(d) for d in decays]))
+        if not pairs:
+            raise ValueError("a grid needs at least one eta and one decay value")
+        eta, decay = zip(*pairs, strict=True)
+        return cls(np.array(eta), np.array(decay), protocol_code(protocol))
+
+    @classmethod
+    def one(cls, eta: float = 0.0, decay: float = 0.0, protocol: str = "always") -> Points:
+        return cls(np.array([eta]), np.array([decay]), protocol_code(protocol))
+
+    def __len__(self) -> int:
+        return self.eta.size
+
+    def frozen(self, rule: str = "hebbian_decay") -> np.ndarray:
+        """Which points are the frozen network (eta = 0 and the rule leaves p at 0)."""
+        if not get_rule(rule).frozen_at_zero_eta:
+            return np.zeros(len(self), dtype=bool)
+        return self.eta == 0.0
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """What every network is evaluated on: task, reset seeds, physics switch, rule."""
+
+    task: str
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    variant: str | dict | None = None
+    switch_step: int | None = None
+    rule: str = "hebbian_decay"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        task_spec(self.task)  # unknown task: fail here, before any work
+        get_rule(self.rule)
+        seeds = tuple(int(s) for s in np.atleast_1d(np.asarray(self.seeds)))
+        if not seeds or min(seeds) < 0:
+            raise ValueError(f"seeds must be a non-empty list of non-negative integers: {seeds}")
+        object.__setattr__(self, "seeds", seeds)
+        self.physics  # resolve the variant now so a bad one fails early
+
+    @property
+    def spec(self) -> TaskSpec:
+        return task_spec(self.task)
+
+    @cached_property
+    def physics(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """(phase-1 params, phase-2 params, 1-based switch step) for the twin."""
+        return variant_params(self.task, self.variant, self.switch_step)
+
+    @cached_property
+    def starts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Initial twin states and observations, one per seed."""
+        return initial_states(self.task, self.seeds)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per-(point, episode) results, arrays of shape (P, S). ``evaluated`` is False for a
+    network below the task's minimum size (every array then holds NaN)."""
+
+    points: Points
+    seeds: tuple[int, ...]
+    rewards: np.ndarray
+    phase1_rewards: np.ndarray
+    lengths: np.ndarray
+    phase1_lengths: np.ndarray
+    dw1_sum: np.ndarray  # summed per-step mean |delta w| in phase 1
+    dw2_sum: np.ndarray
+    evaluated: bool = True
+
+    @property
+    def phase2_rewards(self) -> np.ndarray:
+        return self.rewards - self.phase1_rewards
+
+    @property
+    def mean_abs_dw(self) -> np.ndarray:
+        """Mean over an episode's steps of the per-step mean |delta w| over edges."""
+        return _ratio(self.dw1_sum + self.dw2_sum, self.lengths)
+
+    @property
+    def phase1_mean_abs_dw(self) -> np.ndarray:
+        return _ratio(self.dw1_sum, self.phase1_lengths)
+
+    @property
+    def phase2_mean_abs_dw(self) -> np.ndarray:
+        return _ratio(self.dw2_sum, self.lengths - self.phase1_lengths)
+
+    def mean_rewards(self) -> np.ndarray:
+        return self.rewards.mean(axis=1)
+
+    def fitness(self, task: str) -> np.ndarray:
+        """Fitness per point (spec section 5); 0 for a network that was not evaluated."""
+        if not self.evaluated:
+            return np.zeros(len(self.points))
+        return task_fitness(task, self.mean_rewards())
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / np.maximum(den, 1), 0.0)
+
+
+def task_fitness(task: str, mean_reward: Any) -> Any:
+    """CartPole mean/500; Acrobot clip(1 + mean/500, 0, 1); other tasks: the mean reward."""
+    name = task_spec(task).name
+    if name == "cartpole":
+        return np.asarray(mean_reward) / 500.0
+    if name == "acrobot":
+        return np.clip(1.0 + np.asarray(mean_reward) / 500.0, 0.0, 1.0)
+    return np.asarray(mean_reward)
+
+
+def is_evaluable(net: Network, spec: TaskSpec) -> bool:
+    return net.n_neurons >= max(spec.min_neurons, spec.obs_dim, spec.n_actions)
+
+
+def evaluate(net: Network, episodes: Episodes, points: Points,
+             backend: str = "compiled") -> Evaluation:
+    """Run every (point, seed) episode of ``net``; frozen points are computed once."""
+    spec = episodes.spec
+    n_points, n_seeds = len(points), len(episodes.seeds)
+    if not is_evaluable(net, spec):
+        nan = np.full((n_points, n_seeds), np.nan)
+        return Evaluation(points, episodes.seeds, nan, nan, nan, nan, nan, nan, evaluated=False)
+    frozen = points.frozen(episodes.rule)
+    # one row per distinct effective setting: the frozen network, then each plastic point
+    keys = [None if f else (e, d, int(pr)) for f, e, d, pr in
+            zip(frozen, points.eta, points.decay, points.protocol, strict=True)]
+    unique = list(dict.fromkeys(keys))
+    row_of = np.array([unique.index(k) for k in keys])
+    etas = np.array([0.0 if k is None else k[0] for k in unique])
+    decays = np.array([0.0 if k is None else k[1] for k in unique])
+    protocols = np.array([ALWAYS if k is None else k[2] for k in unique], dtype=np.int64)
+    plastic = np.array([k is not None for k in unique])
+    run = _run_compiled if backend == "compiled" else _run_gym
+    stats = run(net, episodes, etas, decays, protocols, plastic)[row_of]
+    return Evaluation(
+        points, episodes.seeds,
+        rewards=stats[..., R.TOTAL], phase1_rewards=stats[..., R.PHASE1],
+        lengths=stats[..., R.LENGTH], phase1_lengths=stats[..., R.PHASE1_LENGTH],
+        dw1_sum=stats[..., R.DW1], dw2_sum=stats[..., R.DW2],
+    )  # fmt: skip
+
+
+def _run_compiled(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
+    spec = episodes.spec
+    plan = prepare_matvec(net.n_neurons, net.post, net.pre)
+    w0 = np.ascontiguousarray(net.weight.astype(np.float32)[plan.edge_order])
+    states0, obs0 = episodes.starts
+    params1, params2, switch = episodes.physics
+    stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
+    args = (
+        spec.code, plan, w0, net.inputs.astype(np.int64), net.outputs.astype(np.int64),
+        net.thinking_steps, etas, decays, protocols, plastic, states0, obs0, params1,
+        params2, switch, spec.max_steps, stats,
+    )  # fmt: skip
+    compiled = R.COMPILED_RULES.get(episodes.rule)
+    if compiled is not None:
+        compiled(*args)
+    else:
+        R.rollout_points(get_rule(episodes.rule).kernel, *args)
+    return stats
+
+
+def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
+    from .oracle import rollout_gym
+
+    env = make_env(episodes.task, episodes.variant, episodes.switch_step)
+    stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
+    try:
+        for i in range(etas.size):
+            eta = etas[i] if plastic[i] else 0.0
+            for s, seed in enumerate(episodes.seeds):
+                stats[i, s] = rollout_gym(net, env, eta, decays[i], protocols[i], seed,
+                                          episodes.rule)
+    finally:
+        env.close()
+    return stats

@@ -1,0 +1,84 @@
+"""The slow path: the controller in plain NumPy float32 on a real gymnasium environment.
+
+This is the reference's computation written out step by step (spec sections 3-5). It is
+the oracle the compiled rollout is tested against, and it runs any gymnasium task with a
+Box or Discrete observation space and a Discrete action space.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from ..controller import dense_weights, matvec_tanh_numpy, uses_sequential_sum
+from ..development.network import Network
+from ..plasticity.rules import OFF_ON, get_rule
+from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
+
+
+def observation_encoder(space: gym.Space):
+    """Observation -> float32 vector: Box flattened, Discrete one-hot."""
+    if isinstance(space, gym.spaces.Box):
+        return lambda obs: np.asarray(obs, dtype=np.float32).ravel()
+    if isinstance(space, gym.spaces.Discrete):
+        def one_hot(obs):
+            v = np.zeros(space.n, dtype=np.float32)
+            v[int(obs) - space.start] = 1.0
+            return v
+        return one_hot
+    raise ValueError(f"observation space {space} is not Box or Discrete")
+
+
+def task_dims(env: gym.Env) -> tuple[int, int]:
+    """(input_dim, n_actions) of a gymnasium env the controller can drive."""
+    if not isinstance(env.action_space, gym.spaces.Discrete):
+        raise ValueError(f"action space {env.action_space} is not Discrete")
+    space = env.observation_space
+    if isinstance(space, gym.spaces.Box):
+        return int(np.prod(space.shape)), int(env.action_space.n)
+    if isinstance(space, gym.spaces.Discrete):
+        return int(space.n), int(env.action_space.n)
+    raise ValueError(f"observation space {space} is not Box or Discrete")
+
+
+def rollout_gym(net: Network, env: gym.Env, eta: float, decay: float, protocol: int,
+                seed: int, rule: str = "hebbian_decay") -> np.ndarray:
+    """One episode from ``env.reset(seed=seed)``; returns the per-episode statistics vector
+    (same layout as the compiled rollout's ``stats[point, episode]``)."""
+    update = get_rule(rule).numpy
+    encode = observation_encoder(env.observation_space)
+    n, n_edges = net.n_neurons, net.n_edges
+    sequential = uses_sequential_sum(n, n_edges)
+    w0 = net.weight.astype(np.float32)
+    w = w0.copy()
+    p = np.zeros(n_edges, dtype=np.float32)
+    x = np.zeros(n, dtype=np.float32)
+    plastic = eta != 0.0
+    out = np.zeros(N_STATS)
+    obs, _ = env.reset(seed=seed)
+    t = 0
+    while True:
+        t += 1
+        x[net.inputs] = encode(obs)
+        W = dense_weights(n, net.post, net.pre, w)
+        h = np.zeros(n_edges, dtype=np.float32)
+        for _ in range(net.thinking_steps):
+            y = matvec_tanh_numpy(W, x, sequential)
+            h += y[net.post] * x[net.pre]
+            x = y
+        action = int(np.argmax(x[net.outputs]))
+        obs, reward, terminated, truncated, info = env.step(action)
+        in_phase2 = info.get("phase", 1) == 2
+        out[TOTAL] += reward
+        out[LENGTH] = t
+        if not in_phase2:
+            out[PHASE1] += reward
+            out[PHASE1_LENGTH] = t
+        if plastic and n_edges and (in_phase2 or protocol != OFF_ON):
+            p_new = update(p, h, w0, eta, decay)
+            delta = p_new - p
+            w = w + delta
+            p = p_new
+            out[DW2 if in_phase2 else DW1] += float(np.abs(delta).astype(np.float64).mean())
+        if terminated or truncated:
+            return out

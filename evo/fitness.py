@@ -1,0 +1,59 @@
+"""Fitness of individuals: genome -> network -> the evaluator on the run's episodes.
+
+The job and result are plain dicts (JSON-able, cheap to send to worker processes or a
+Dask cluster); a worker needs nothing but this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from ..development import Genome, grow_network
+from ..evaluation.evaluator import Episodes, Points, evaluate
+
+
+@dataclass(frozen=True)
+class FitnessTask:
+    """The run-wide episode settings every individual is evaluated on."""
+
+    task: str
+    seeds: tuple[int, ...] = tuple(range(42, 62))
+    variant: str | None = None
+    switch_step: int | None = None
+    rule: str = "hebbian_decay"
+
+    def episodes(self) -> Episodes:
+        return _episodes(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@cache
+def _episodes(task: FitnessTask) -> Episodes:
+    """One Episodes per process and task: its initial states and physics are built once."""
+    return Episodes(task.task, task.seeds, task.variant, task.switch_step, task.rule)
+
+
+def individual_fitness(task: FitnessTask, individual: dict[str, Any]) -> dict[str, Any]:
+    """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of one individual."""
+    episodes = task.episodes()
+    spec = episodes.spec
+    net = grow_network(Genome.from_dict(individual["genome"]), spec.obs_dim, spec.n_actions)
+    ev = evaluate(net, episodes, Points.one(individual["eta"], individual["decay"]))
+    mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
+    return {
+        "fitness": float(ev.fitness(task.task)[0]),
+        "mean_reward": mean if np.isfinite(mean) else None,
+        "n_neurons": net.n_neurons,
+        "n_edges": net.n_edges,
+        "evaluated": bool(ev.evaluated),
+    }
+
+
+def fitness_batch(task: FitnessTask, individuals: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [individual_fitness(task, ind) for ind in individuals]

@@ -1,0 +1,115 @@
+"""``morphoplast evaluate``: genomes x a plasticity grid x seeds -> JSONL rows.
+
+Each input line is developed for the task, then evaluated on every (eta, decay) pair of
+the command's grid and its seeds, or on the line's own ``eta`` / ``decay`` / ``seeds``
+(``pool_eval_seeds``) / ``switch`` when it carries them, as GA individuals and pool
+records do; so a whole GA population file is evaluated in one call.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from ..development import GenomeError, grow_network
+from ..envs.tasks import task_spec
+from ..evaluation.evaluator import Episodes, Points, evaluate
+from .errors import UsageError
+from .records import InputError, atomic_output, error_record, genome_of, read_records, write_jsonl_line
+
+
+def _as_list(value: Any) -> list:
+    if OmegaConf.is_config(value):
+        value = OmegaConf.to_container(value)
+    return list(value) if isinstance(value, list | tuple) else [value]
+
+
+def command_settings(cfg: DictConfig) -> tuple[Episodes, Points]:
+    """The command's default episodes and grid; every problem is a UsageError."""
+    try:
+        task_spec(cfg.task)
+        variant = None if cfg.variant in (None, "none") else cfg.variant
+        episodes = Episodes(cfg.task, tuple(_as_list(cfg.seeds)), variant, cfg.switch_step,
+                            cfg.rule)
+        points = Points.grid(_as_list(cfg.eta), _as_list(cfg.decay), cfg.protocol)
+    except (ValueError, TypeError) as exc:
+        raise UsageError(str(exc)) from None
+    return episodes, points
+
+
+def line_settings(record: dict, episodes: Episodes, points: Points,
+                  protocol: str) -> tuple[Episodes, Points]:
+    """Settings a record carries replace the command's: its eta/decay grid, its seeds, its
+    physics switch."""
+    seeds = record.get("seeds", record.get("pool_eval_seeds"))
+    switch = record.get("switch")
+    if seeds is not None or switch is not None:
+        variant, step = episodes.variant, episodes.switch_step
+        if isinstance(switch, dict):
+            variant, step = switch.get("variant"), switch.get("switch_step")
+        episodes = Episodes(episodes.task, tuple(seeds or episodes.seeds), variant, step,
+                            episodes.rule)
+    if "eta" in record or "decay" in record:
+        etas = _as_list(record.get("eta", 0.0))
+        decays = _as_list(record.get("decay", 0.0))
+        points = Points.grid(etas, decays, protocol)
+    return episodes, points
+
+
+def result_rows(index: int, line: int, points: Points, ev, task: str) -> list[dict]:
+    fitness = ev.fitness(task)
+    rows = []
+    for i in range(len(points)):
+        rows.append({
+            "input": index,
+            "line": line,
+            "eta": float(points.eta[i]),
+            "decay": float(points.decay[i]),
+            "evaluated": ev.evaluated,
+            "fitness": float(fitness[i]),
+            "rewards": _floats(ev.rewards[i]),
+            "phase1_rewards": _floats(ev.phase1_rewards[i]),
+            "phase2_rewards": _floats(ev.phase2_rewards[i]),
+            "lengths": _floats(ev.lengths[i]),
+            "mean_abs_dw": _floats(ev.mean_abs_dw[i]),
+            "phase1_mean_abs_dw": _floats(ev.phase1_mean_abs_dw[i]),
+            "phase2_mean_abs_dw": _floats(ev.phase2_mean_abs_dw[i]),
+        })  # fmt: skip
+    return rows
+
+
+def _floats(a: np.ndarray) -> list:
+    return [None if np.isnan(v) else float(v) for v in a]
+
+
+def evaluate_command(cfg: DictConfig) -> int:
+    episodes, points = command_settings(cfg)
+    spec = task_spec(cfg.task)
+    try:
+        records = read_records(cfg.input)
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
+    failures = 0
+    with atomic_output(cfg.out) as out:
+        progress = tqdm(records, desc="evaluate", unit="genome", disable=None, file=sys.stderr)
+        for index, (line, record) in enumerate(progress):
+            try:
+                net = grow_network(genome_of(record), spec.obs_dim, spec.n_actions)
+                line_episodes, line_points = line_settings(record, episodes, points,
+                                                           cfg.protocol)
+                ev = evaluate(net, line_episodes, line_points)
+            except (GenomeError, ValueError, TypeError) as exc:
+                failures += 1
+                write_jsonl_line(out, error_record(line, exc))
+                continue
+            for row in result_rows(index, line, line_points, ev, cfg.task):
+                write_jsonl_line(out, row)
+    if failures:
+        print(f"evaluate: {failures} of {len(records)} input line(s) failed; "
+              f"see their error lines in {cfg.out}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,199 @@
+"""The evaluator against the published reference's episodes and against the gym oracle."""
+
+import numpy as np
+import pytest
+from golden import load_golden
+
+from morphoplast.development import Genome, grow_network
+from morphoplast.development.network import Network
+from morphoplast.evaluation.evaluator import Episodes, Points, evaluate, task_fitness
+from morphoplast.plasticity.rules import OFF_ON
+
+
+def _frozen_mismatches(name, task, dims):
+    records = [r for r in load_golden(name) if r.get("pool_rewards")]
+    bad = {}
+    for r in records:
+        net = Network.from_record(r, *dims)
+        ev = evaluate(net, Episodes(task, seeds=r["pool_eval_seeds"]), Points.one())
+        diff = int((ev.rewards[0] != np.array(r["pool_rewards"])).sum())
+        if diff:
+            bad[r["network_id"]] = diff
+    return len(records), bad
+
+
+def test_frozen_cartpole_rewards_equal_the_reference_episode_by_episode():
+    n, bad = _frozen_mismatches("cartpole_networks", "cartpole", (4, 2))
+    assert n == 400
+    assert bad == {}
+
+
+def test_frozen_acrobot_rewards_equal_the_reference_episode_by_episode():
+    n, bad = _frozen_mismatches("acrobot_networks", "acrobot", (6, 3))
+    assert n > 0
+    assert bad == {}
+
+
+def test_plastic_episodes_match_the_reference():
+    """>= 99% of episodes identical, every (network, point) mean within 1%, and the
+    weight-change statistic equal to float32 rounding."""
+    total = same = 0
+    for r in load_golden("cartpole_plastic"):
+        net = grow_network(Genome.from_dict(r["genome"]), 4, 2)
+        pts = r["points"]
+        points = Points([p["eta"] for p in pts], [p["decay"] for p in pts], 0)
+        ev = evaluate(net, Episodes("cartpole", seeds=pts[0]["seeds"]), points)
+        for i, p in enumerate(pts):
+            want = np.array(p["rewards"])
+            total += want.size
+            same += int((ev.rewards[i] == want).sum())
+            assert ev.rewards[i].mean() == pytest.approx(want.mean(), rel=0.01)
+            if p.get("mean_abs_dw") is not None:
+                assert ev.mean_abs_dw[i].mean() == pytest.approx(p["mean_abs_dw"], rel=1e-5)
+    assert total == 80 * 6 * 20
+    assert same / total >= 0.99
+
+
+NONSTATIONARY_FIELDS = ("baseline_total_reward", "plastic_total_reward",
+                        "plastic_phase1_reward", "plastic_phase2_reward")
+
+
+def nonstationary_agreement(rows_by_network):
+    """Fraction of golden non-stationary rows reproduced to 1e-9 (rewards), and the
+    largest relative error of the phase weight-change statistics."""
+    networks = {r["network_id"]: r for r in load_golden("cartpole_networks")}
+    same = total = 0
+    worst_dw = 0.0
+    for network_id, rows in rows_by_network.items():
+        net = Network.from_record(networks[network_id], 4, 2)
+        groups = {}
+        for row in rows:
+            groups.setdefault((row["variant"], row["switch_step"]), []).append(row)
+        for (variant, switch), group in groups.items():
+            # point 0 is the baseline (frozen), then the group's points
+            points = Points([0.0] + [g["eta"] for g in group], [0.0] + [g["decay"] for g in group],
+                            [0] + [OFF_ON if g["protocol"] == "off_on" else 0 for g in group])
+            episodes = Episodes("cartpole", seeds=group[0]["seeds"], variant=variant,
+                                switch_step=switch)
+            ev = evaluate(net, episodes, points)
+            base = ev.rewards[0].mean()
+            for i, g in enumerate(group, start=1):
+                got = (base, ev.rewards[i].mean(), ev.phase1_rewards[i].mean(),
+                       ev.phase2_rewards[i].mean())
+                want = tuple(g[f] for f in NONSTATIONARY_FIELDS)
+                total += 1
+                same += all(abs(a - b) <= 1e-9 for a, b in zip(got, want, strict=True))
+                for key, stat in (("phase1_mean_abs_dw", ev.phase1_mean_abs_dw),
+                                  ("phase2_mean_abs_dw", ev.phase2_mean_abs_dw)):
+                    if g[key]:
+                        worst_dw = max(worst_dw, abs(stat[i].mean() / g[key] - 1))
+    return same, total, worst_dw
+
+
+def _nonstationary_sample(every: int):
+    rows_by_network = {}
+    for r in load_golden("cartpole_nonstationary"):
+        rows_by_network.setdefault(r["network_id"], []).append(r)
+    ids = sorted(rows_by_network)[::every]
+    return {k: rows_by_network[k] for k in ids}
+
+
+def test_nonstationary_and_off_on_rows_match_the_reference():
+    """A fixed sample of one network in 6 (all variants, protocols and points of each);
+    ``python -m pytest tests/test_evaluator.py --full-golden`` checks all 29,920 rows."""
+    same, total, worst_dw = nonstationary_agreement(_nonstationary_sample(6))
+    assert total >= 4000
+    assert same / total >= 0.99
+    assert worst_dw < 1e-4
+
+
+@pytest.mark.full_golden
+def test_every_nonstationary_row_matches_the_reference():
+    same, total, worst_dw = nonstationary_agreement(_nonstationary_sample(1))
+    assert total == 29_920
+    assert same / total >= 0.99
+    assert worst_dw < 1e-4
+
+
+def test_ga_individuals_evaluate_to_the_reference_fitness():
+    for r in load_golden("ga_individuals"):
+        task = "cartpole" if r["task"] == "cartpole" else "acrobot"
+        dims = (4, 2) if task == "cartpole" else (6, 3)
+        net = grow_network(Genome.from_dict(r["genome"]), *dims)
+        switch = r["switch"] or {}
+        episodes = Episodes(task, seeds=r["seeds"], variant=switch.get("variant"),
+                            switch_step=switch.get("switch_step"))
+        ev = evaluate(net, episodes, Points.one(r["eta"], r["decay"]))
+        assert ev.fitness(task)[0] == pytest.approx(r["ref_fitness"], abs=1e-9), r["run_seed"]
+
+
+# -- compiled rollout == plain NumPy controller on real gymnasium ------------------------
+ORACLE_CASES = [
+    # (golden network index, task, variant, switch, eta, decay, protocol)
+    (0, "cartpole", None, None, -0.02, 0.01, "always"),
+    (5, "cartpole", "gravity_2x", 100, 0.05, 0.0, "always"),
+    (7, "cartpole", "heavy_pole", 150, -0.1, 0.01, "off_on"),
+    (3, "acrobot", "link2_mass_2x", None, 0.003, 0.05, "always"),
+    (3, "acrobot", "link2_mass_2x", 30, -0.01, 0.0, "off_on"),
+]
+ORACLE_SEEDS = {"cartpole": (42, 43, 44), "acrobot": (42,)}  # the NumPy oracle is slow on 400 neurons
+
+
+@pytest.mark.parametrize("case", ORACLE_CASES, ids=lambda c: f"{c[1]}-{c[2]}-{c[6]}")
+def test_compiled_rollout_equals_the_gymnasium_oracle(case):
+    index, task, variant, switch, eta, decay, protocol = case
+    name, dims = ("cartpole_networks", (4, 2)) if task == "cartpole" else ("acrobot_networks",
+                                                                         (6, 3))
+    competent = [r for r in load_golden(name) if r["stratum"] != "weak"]
+    net = Network.from_record(competent[index], *dims)
+    episodes = Episodes(task, seeds=ORACLE_SEEDS[task], variant=variant, switch_step=switch)
+    points = Points.grid([0.0, eta], [decay], protocol)
+    fast = evaluate(net, episodes, points)
+    slow = evaluate(net, episodes, points, backend="gym")
+    for field in ("rewards", "phase1_rewards", "lengths", "phase1_lengths"):
+        assert (getattr(fast, field) == getattr(slow, field)).all(), field
+    np.testing.assert_allclose(fast.dw1_sum, slow.dw1_sum, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(fast.dw2_sum, slow.dw2_sum, rtol=1e-5, atol=1e-12)
+
+
+def test_frozen_points_are_computed_once_and_shared():
+    net = Network.from_record(load_golden("cartpole_networks")[0], 4, 2)
+    points = Points([0.0, 0.0, -0.01, 0.0], [0.0, 0.1, 0.01, 0.01], [0, 0, 0, OFF_ON])
+    ev = evaluate(net, Episodes("cartpole", seeds=(42, 43)), points)
+    assert (ev.rewards[0] == ev.rewards[1]).all() and (ev.rewards[0] == ev.rewards[3]).all()
+    assert (ev.mean_abs_dw[[0, 1, 3]] == 0).all()
+
+
+def test_networks_below_minimum_size_are_not_evaluated():
+    rec = next(r for r in load_golden("ga_individuals") if r["n_neurons"] == 1)
+    net = grow_network(Genome.from_dict(rec["genome"]), 6, 3)
+    ev = evaluate(net, Episodes("acrobot"), Points.one(-0.001, 0.05))
+    assert not ev.evaluated and ev.fitness("acrobot")[0] == 0.0
+
+
+def test_task_fitness():
+    assert task_fitness("cartpole", 250.0) == 0.5
+    assert task_fitness("acrobot", -78.85) == pytest.approx(0.8423)
+    assert task_fitness("acrobot", -500.0) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"task": "pendulum"}, "unknown task"),
+        ({"task": "cartpole", "variant": "moon_gravity"}, "unknown variant"),
+        ({"task": "acrobot", "variant": "heavy_pole"}, "unknown variant"),
+        ({"task": "cartpole", "seeds": ()}, "seeds"),
+        ({"task": "cartpole", "rule": "magic"}, "unknown plasticity rule"),
+    ],
+)
+def test_bad_episode_settings_fail_early(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Episodes(**kwargs)
+
+
+def test_bad_points():
+    with pytest.raises(ValueError, match="unknown protocol"):
+        Points.grid([0.1], [0.0], "sometimes")
+    with pytest.raises(ValueError, match="finite"):
+        Points.grid([float("nan")], [0.0])
