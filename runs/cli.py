@@ -11,12 +11,14 @@ from __future__ import annotations
 import importlib
 import sys
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from .errors import UsageError
 
 # `${range:42,62}` in a config: the seeds 42..61 without typing them out.
-OmegaConf.register_new_resolver("range", lambda a, b: list(range(int(a), int(b))), replace=True)
+OmegaConf.register_new_resolver(
+    "range", lambda a, b: ListConfig(list(range(int(a), int(b)))), replace=True
+)
 
 # command -> (module under morphoplast.runs, function taking the composed config)
 COMMANDS = {

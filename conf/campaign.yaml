@@ -1,0 +1,39 @@
+# morphoplast campaign [campaign=cartpole|acrobot|acrobot_ns|demo] [overrides]
+# One command runs a whole campaign: every condition x every seed, one MLflow run each.
+defaults:
+  - _self_
+  - campaign: cartpole
+  - executor: processes
+
+name: ???                  # the MLflow experiment (set by the campaign preset)
+task:
+  name: cartpole
+  size_x: 10               # initial genomes' grid (evolution can change it)
+  size_y: 10
+  growth_steps: 200
+  morphogens: 3
+  episode_seeds: ${range:42,62}
+  variant: null            # e.g. link2_mass_2x for the non-stationary Acrobot campaign
+  switch_step: null
+  rule: hebbian_decay
+conditions: [A, B, C]
+seeds: ${range:1000,1030}  # run seeds; generation g draws from default_rng(seed*10000+g)
+ga:
+  population: 50
+  generations: 200         # after the initial one
+  parents_fraction: 0.2
+  elites: 2
+  mutation_rate: 0.3
+operators:
+  crossover: morphonas     # morphonas | uniform (DEAP cxUniform on the flat vector)
+  mutation: morphonas      # morphonas | gaussian | polynomial (DEAP, flat vector)
+  indpb: 0.1
+  sigma: 0.05
+  eta_poly: 20.0
+plasticity: {}             # per condition overrides, e.g. {C: {eta_range: [-0.1, 0.1]}}
+out: outputs/campaigns/${name}
+tracking_uri: sqlite:///mlflow.db
+artifact_root: mlartifacts
+progress: true
+compare: true              # write the compare report when the campaign ends
+compare_level: 0.75        # fitness level for "generations to reach"

@@ -1,0 +1,3 @@
+kind: processes
+workers: null      # null: one per core
+address: null

@@ -1,0 +1,3 @@
+kind: serial
+workers: null
+address: null
