@@ -1,0 +1,8 @@
+# @package _global_
+# Random-RNN control: the control pool (morphoplast pool control.enabled=true) on the 75 points.
+name: control
+task: cartpole
+pool: outputs/pools/control
+grid:
+  eta: [-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05]
+  decay: [0.0, 1.0e-5, 1.0e-4, 1.0e-3, 1.0e-2]

@@ -1,0 +1,22 @@
+# morphoplast pool [task=cartpole|acrobot] n_seeds=N out=DIR
+# Network i is the genome of seed start_seed + i (published: CartPole 3000000 on 10x10,
+# Acrobot 5000000 on 20x20); valid networks are kept with their baseline and stratum.
+defaults:
+  - _self_
+  - task: cartpole
+  - executor: processes
+
+start_seed: ${task.pool_start_seed}
+n_seeds: 1000
+growth_steps: 200
+morphogens: 3
+min_neurons: 6
+min_edges: 5
+episodes: 20          # baseline on reset seeds seed .. seed + episodes - 1
+chunk: 500            # seeds per Parquet part (the unit of resume)
+out: outputs/pools/${task.name}
+control:              # the random-RNN control pool instead (spec section 6)
+  enabled: false
+  source_pool: outputs/pools/cartpole
+  per_network: 5
+  seed: 7000000

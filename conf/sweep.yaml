@@ -1,0 +1,29 @@
+# morphoplast sweep experiment=primary|extended|nonstationary_heavy_pole|... [overrides]
+# Every experiment of spec section 6 is a config in conf/experiment/.
+defaults:
+  - _self_
+  - executor: processes
+  - experiment: primary
+
+name: ???                   # set by the experiment
+task: cartpole
+pool: outputs/pools/${task}
+filter:
+  strata: null              # e.g. [low_mid, high_mid, near_perfect, perfect]; null = all
+  weak_sample: null         # add this many weak networks (seeded sample)
+  per_stratum: null         # keep at most this many per stratum (seeded sample)
+  limit: null               # first N networks after filtering
+  sample_seed: 0
+grid:
+  eta: [0.0]
+  decay: [0.0]
+seeds: ${range:42,62}
+variant: null               # gravity_2x | heavy_pole | link2_mass_2x
+switch_steps: null          # list; null = the variant's default; several = dose-response
+protocol: always            # always | off_on
+rule: hebbian_decay
+chunk: 50                   # networks per Parquet part (the unit of resume)
+out: outputs/sweeps/${name}
+analyze: true
+tracking_uri: sqlite:///mlflow.db
+mlflow_experiment: sweeps

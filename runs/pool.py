@@ -1,0 +1,206 @@
+"""``morphoplast pool``: random genomes from consecutive seeds -> valid networks with their
+baseline and stratum (spec sections 5-6), as a resumable Parquet dataset.
+
+Network ``i`` is the genome sampled with seed ``start_seed + i``; it is kept if it develops
+into >= ``min_neurons`` neurons and >= ``min_edges`` edges, and its baseline is the frozen
+network on reset seeds ``seed .. seed + episodes - 1``. With the published start seeds
+(CartPole 3,000,000 on 10x10; Acrobot 5,000,000 on 20x20) this regenerates the published
+pools. ``control=true`` instead builds the random-RNN control pool from a pool's
+competent networks.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+from ..development import Network, controller_network, grow_network, random_genome
+from ..development.random_graph import random_connections
+from ..envs.tasks import task_spec
+from ..evaluation.evaluator import Episodes, Points, evaluate
+from ..evo.executors import make_executor
+from .errors import UsageError
+from .parts import PartWriter, read_manifest, read_parts
+from .schema import POOL_SCHEMA
+
+
+@dataclass(frozen=True)
+class PoolSpec:
+    task: str
+    start_seed: int
+    n_seeds: int
+    size_x: int
+    size_y: int
+    growth_steps: int = 200
+    morphogens: int = 3
+    min_neurons: int = 6
+    min_edges: int = 5
+    episodes: int = 20
+    chunk: int = 500  # seeds per Parquet part
+
+    def __post_init__(self) -> None:
+        task_spec(self.task)
+        for name in ("n_seeds", "size_x", "size_y", "growth_steps", "episodes", "chunk"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"pool.{name} must be >= 1, got {getattr(self, name)}")
+        if self.start_seed < 0:
+            raise ValueError(f"pool.start_seed must be >= 0, got {self.start_seed}")
+
+
+def baseline(net: Network, task: str, seeds: list[int]) -> np.ndarray:
+    return evaluate(net, Episodes(task, tuple(seeds)), Points.one()).rewards[0]
+
+
+def pool_row(network_id: int, seed: int, net: Network, task: str, seeds: list[int], *,
+             genome: str | None = None, edges: str | None = None, source: str = "morphonas",
+             source_network: int | None = None) -> dict[str, Any]:
+    rewards = baseline(net, task, seeds)
+    mean = float(rewards.mean())
+    return {
+        "network_id": network_id, "seed": seed, "source": source,
+        "source_network": network_id if source_network is None else source_network,
+        "genome": genome, "edges": edges,
+        "n_neurons": net.n_neurons, "n_edges": net.n_edges,
+        "baseline_seeds": list(seeds), "baseline_rewards": rewards.tolist(),
+        "baseline_mean": mean, "stratum": task_spec(task).stratum(mean),
+    }  # fmt: skip
+
+
+def genome_chunk(spec: PoolSpec, first: int, stop: int) -> list[dict[str, Any]]:
+    """The valid networks among network ids [first, stop) (a worker's job)."""
+    task = task_spec(spec.task)
+    rows = []
+    for network_id in range(first, stop):
+        seed = spec.start_seed + network_id
+        genome = random_genome(seed, spec.size_x, spec.size_y, spec.growth_steps,
+                               spec.morphogens)
+        net = grow_network(genome, task.obs_dim, task.n_actions)
+        if net.n_neurons < spec.min_neurons or net.n_edges < spec.min_edges:
+            continue
+        rows.append(pool_row(network_id, seed, net, spec.task,
+                             list(range(seed, seed + spec.episodes)), genome=genome.to_json()))
+    return rows
+
+
+def control_chunk(task: str, per_network: int, control_seed: int,
+                  sources: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``per_network`` random digraphs matched in N and E to each source network."""
+    spec = task_spec(task)
+    rows = []
+    for src in sources:
+        for k in range(per_network):
+            index = int(src["network_id"]) * per_network + k
+            seed = control_seed + index
+            conn = random_connections(int(src["n_neurons"]), int(src["n_edges"]),
+                                      np.random.default_rng(seed))
+            net = controller_network(conn, spec.obs_dim, spec.n_actions)
+            edges = json.dumps([[int(s), int(t), float(w)] for s, t, w in
+                                zip(conn.source, conn.target, conn.weight, strict=True)])
+            rows.append(pool_row(index, seed, net, task, list(src["baseline_seeds"]),
+                                 edges=edges, source="random",
+                                 source_network=int(src["network_id"])))
+    return rows
+
+
+def network_of(row: dict[str, Any], task: str) -> Network:
+    """Rebuild a pool row's controller: develop its genome, or read its control edges."""
+    from ..development import Genome
+
+    spec = task_spec(task)
+    if row.get("genome"):
+        return grow_network(Genome.from_dict(json.loads(row["genome"])), spec.obs_dim,
+                            spec.n_actions)
+    edges = json.loads(row["edges"])
+    ids = list(range(1, int(row["n_neurons"]) + 1))
+    return Network.from_record({"neuron_ids": ids, "edges": edges}, spec.obs_dim,
+                               spec.n_actions)
+
+
+def _run_chunks(writer: PartWriter, jobs: list, executor, desc: str) -> int:
+    """Run the jobs whose parts are missing, a window at a time, writing parts in order."""
+    todo = [(i, job) for i, job in enumerate(jobs) if not writer.done(i)]
+    window = max(2 * getattr(executor, "workers", 1), 2)
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="part",
+               disable=None, file=sys.stderr)
+    for start in range(0, len(todo), window):
+        batch = todo[start : start + window]
+        results = executor.map(_call, [job for _, job in batch])
+        for (index, _), rows in zip(batch, results, strict=True):
+            writer.write(index, rows)
+            bar.update(1)
+    bar.close()
+    return len(todo)
+
+
+def _call(job):
+    fn, args = job
+    return fn(*args)
+
+
+def pool_command(cfg: DictConfig) -> int:
+    out = Path(cfg.out)
+    executor = None
+    try:
+        if cfg.control.enabled:
+            writer, jobs = _control_jobs(cfg, out)
+        else:
+            spec = PoolSpec(cfg.task.name, int(cfg.start_seed), int(cfg.n_seeds),
+                            int(cfg.task.size_x), int(cfg.task.size_y), int(cfg.growth_steps),
+                            int(cfg.morphogens), int(cfg.min_neurons), int(cfg.min_edges),
+                            int(cfg.episodes), int(cfg.chunk))
+            writer = PartWriter(out, POOL_SCHEMA, {"kind": "pool", **asdict(spec)})
+            jobs = [(genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds)))
+                    for first in range(0, spec.n_seeds, spec.chunk)]
+        writer.open()
+        executor = make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
+    except (ValueError, FileNotFoundError) as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        _run_chunks(writer, jobs, executor, "pool")
+    finally:
+        executor.close()
+    pool = read_parts(out, ["stratum"])
+    counts = pool["stratum"].value_counts().to_dict()
+    writer.finish(networks=len(pool), strata=counts)
+    print(f"pool {out}: {len(pool)} networks; strata {counts}")
+    return 0
+
+
+def _control_jobs(cfg: DictConfig, out: Path):
+    source_dir = Path(cfg.control.source_pool)
+    manifest = read_manifest(source_dir)
+    task = manifest["settings"]["task"]
+    sources = read_parts(source_dir, ["network_id", "n_neurons", "n_edges", "stratum",
+                                      "baseline_seeds"])
+    sources = sources[sources.stratum != "weak"].sort_values("network_id")
+    # A graph with E < N - 1 edges cannot be weakly connected: no control can match it.
+    unmatched = sources[sources.n_edges < sources.n_neurons - 1]
+    if len(unmatched):
+        print(f"control: {len(unmatched)} competent network(s) have too few edges to match "
+              f"with a weakly connected graph; skipped: {unmatched.network_id.tolist()[:10]}",
+              file=sys.stderr)
+        sources = sources[sources.n_edges >= sources.n_neurons - 1]
+    if sources.empty:
+        raise ValueError(f"{source_dir} has no competent (non-weak) networks to match")
+    settings = {"kind": "control", "source": str(source_dir.resolve()),
+                "source_fingerprint": manifest["fingerprint"], "task": task,
+                "per_network": int(cfg.control.per_network), "seed": int(cfg.control.seed)}
+    writer = PartWriter(out, POOL_SCHEMA, settings)
+    records = sources.to_dict("records")
+    size = max(1, int(cfg.chunk) // (10 * int(cfg.control.per_network)))
+    jobs = [(control_chunk, (task, int(cfg.control.per_network), int(cfg.control.seed),
+                             records[i : i + size])) for i in range(0, len(records), size)]
+    return writer, jobs
+
+
+def read_pool(directory: str | Path):
+    read_manifest(directory)
+    return read_parts(directory)
+
