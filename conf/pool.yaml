@@ -3,10 +3,12 @@
 # Acrobot 5000000 on 20x20); valid networks are kept with their baseline and stratum.
 defaults:
   - _self_
-  - task: cartpole
   - executor: processes
 
-start_seed: ${task.pool_start_seed}
+task: cartpole
+start_seed: null      # null: the task's published start seed
+size_x: null          # null: the task's published grid (CartPole 10, Acrobot 20)
+size_y: null
 n_seeds: 1000
 growth_steps: 200
 morphogens: 3
@@ -14,7 +16,8 @@ min_neurons: 6
 min_edges: 5
 episodes: 20          # baseline on reset seeds seed .. seed + episodes - 1
 chunk: 500            # seeds per Parquet part (the unit of resume)
-out: outputs/pools/${task.name}
+out: outputs/pools/${task}
+input: null           # a genome JSON/JSONL file to pool instead of sampling (e.g. published genomes)
 control:              # the random-RNN control pool instead (spec section 6)
   enabled: false
   source_pool: outputs/pools/cartpole

@@ -31,6 +31,11 @@ from .parts import PartWriter, read_manifest, read_parts
 from .schema import POOL_SCHEMA
 
 
+# The published pools: network i is the genome of seed start + i on this grid.
+PUBLISHED = {"cartpole": {"start_seed": 3_000_000, "size": 10},
+             "acrobot": {"start_seed": 5_000_000, "size": 20}}
+
+
 @dataclass(frozen=True)
 class PoolSpec:
     task: str
@@ -109,6 +114,25 @@ def control_chunk(task: str, per_network: int, control_seed: int,
     return rows
 
 
+def import_chunk(task: str, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Pool rows for given genomes (e.g. the published pool files): each record's
+    ``network_id`` (or its line index), ``seed`` and baseline seeds (``pool_eval_seeds``,
+    ``seeds``, else seed .. seed + 19, else 42..61)."""
+    from ..development import Genome
+
+    spec = task_spec(task)
+    rows = []
+    for index, record in records:
+        genome = Genome.from_dict(record)
+        net = grow_network(genome, spec.obs_dim, spec.n_actions)
+        seed = int(record.get("seed", -1))
+        seeds = record.get("pool_eval_seeds") or record.get("seeds") or (
+            list(range(seed, seed + 20)) if seed >= 0 else list(range(42, 62)))
+        rows.append(pool_row(int(record.get("network_id", index)), seed, net, task,
+                             [int(s) for s in seeds], genome=genome.to_json()))
+    return rows
+
+
 def network_of(row: dict[str, Any], task: str) -> Network:
     """Rebuild a pool row's controller: develop its genome, or read its control edges."""
     from ..development import Genome
@@ -150,9 +174,15 @@ def pool_command(cfg: DictConfig) -> int:
     try:
         if cfg.control.enabled:
             writer, jobs = _control_jobs(cfg, out)
+        elif cfg.input:
+            writer, jobs = _import_jobs(cfg, out)
         else:
-            spec = PoolSpec(cfg.task.name, int(cfg.start_seed), int(cfg.n_seeds),
-                            int(cfg.task.size_x), int(cfg.task.size_y), int(cfg.growth_steps),
+            task = task_spec(cfg.task).name
+            published = PUBLISHED.get(task, {"start_seed": 0, "size": 10})
+            start = published["start_seed"] if cfg.start_seed is None else int(cfg.start_seed)
+            size_x = published["size"] if cfg.size_x is None else int(cfg.size_x)
+            size_y = published["size"] if cfg.size_y is None else int(cfg.size_y)
+            spec = PoolSpec(task, start, int(cfg.n_seeds), size_x, size_y, int(cfg.growth_steps),
                             int(cfg.morphogens), int(cfg.min_neurons), int(cfg.min_edges),
                             int(cfg.episodes), int(cfg.chunk))
             writer = PartWriter(out, POOL_SCHEMA, {"kind": "pool", **asdict(spec)})
@@ -171,6 +201,24 @@ def pool_command(cfg: DictConfig) -> int:
     writer.finish(networks=len(pool), strata=counts)
     print(f"pool {out}: {len(pool)} networks; strata {counts}")
     return 0
+
+
+def _import_jobs(cfg: DictConfig, out: Path):
+    from .records import genome_of, read_records
+
+    records = []
+    for index, (line, record) in enumerate(read_records(cfg.input)):
+        try:
+            genome_of(record)  # a bad line stops the import before any work
+        except ValueError as exc:
+            raise ValueError(f"{cfg.input} line {line}: {exc}") from None
+        records.append((index, record))
+    task = task_spec(cfg.task).name
+    settings = {"kind": "import", "input": str(Path(cfg.input).resolve()), "task": task,
+                "lines": len(records)}
+    size = max(1, int(cfg.chunk) // 10)
+    jobs = [(import_chunk, (task, records[i : i + size])) for i in range(0, len(records), size)]
+    return PartWriter(out, POOL_SCHEMA, settings), jobs
 
 
 def _control_jobs(cfg: DictConfig, out: Path):

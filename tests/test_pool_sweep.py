@@ -1,0 +1,205 @@
+"""Pools and sweeps: the published pool regenerated, the random-RNN control, a small sweep
+end to end, kill-and-resume, bad configs, and the golden non-stationary rows via a sweep."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from golden import load_golden
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from morphoplast.development import random_genome
+from morphoplast.runs.cli import main
+
+START = 3_000_000
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "morphoplast.runs.cli", *args],
+                          capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def pool_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pool") / "cartpole"
+    assert main(["pool", "n_seeds=200", "chunk=50", "executor=serial", f"out={out}"]) == 0
+    return out
+
+
+def test_pool_regenerates_the_published_genomes(pool_dir):
+    pool = pd.read_parquet(pool_dir)
+    assert (pool.seed == START + pool.network_id).all()
+    for row in pool.itertuples():
+        assert json.loads(row.genome) == random_genome(row.seed).to_dict()
+        assert row.n_neurons >= 6 and row.n_edges >= 5
+        assert list(row.baseline_seeds) == list(range(row.seed, row.seed + 20))
+    golden = [r for r in load_golden("cartpole_networks") if r["network_id"] < 200]
+    assert golden, "the golden pool has networks among the first 200 seeds"
+    by_id = pool.set_index("network_id")
+    for r in golden:
+        row = by_id.loc[r["network_id"]]
+        assert json.loads(row.genome) == r["genome"]
+        assert row.n_edges == r["n_edges"] and row.n_neurons == r["n_neurons"]
+        assert list(row.baseline_rewards) == r["pool_rewards"]
+        assert row.stratum == r["stratum"]
+
+
+def test_pool_strata_follow_the_baseline(pool_dir):
+    pool = pd.read_parquet(pool_dir)
+    bounds = [(-np.inf, 200, "weak"), (200, 350, "low_mid"), (350, 450, "high_mid"),
+              (450, 475, "near_perfect"), (475, np.inf, "perfect")]
+    for row in pool.itertuples():
+        (name,) = [s for lo, hi, s in bounds if lo <= row.baseline_mean < hi]
+        assert row.stratum == name
+        assert row.baseline_mean == pytest.approx(np.mean(row.baseline_rewards))
+
+
+def test_rerunning_a_pool_keeps_it(pool_dir):
+    before = pd.read_parquet(pool_dir)
+    assert main(["pool", "n_seeds=200", "chunk=50", "executor=serial", f"out={pool_dir}"]) == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(pool_dir), before)
+    result = cli("pool", "n_seeds=300", "chunk=50", "executor=serial", f"out={pool_dir}")
+    assert result.returncode == 2 and "different dataset" in result.stderr
+
+
+def test_random_rnn_control_pool(pool_dir, tmp_path):
+    out = tmp_path / "control"
+    assert main(["pool", "control.enabled=true", f"control.source_pool={pool_dir}",
+                 "executor=serial", f"out={out}"]) == 0
+    control = pd.read_parquet(out)
+    pool = pd.read_parquet(pool_dir).set_index("network_id")
+    competent = pool[pool.stratum != "weak"]
+    assert len(control) == 5 * len(competent)
+    assert set(control.source) == {"random"}
+    for row in control.itertuples():
+        src = pool.loc[row.source_network]
+        edges = np.array(json.loads(row.edges))
+        assert row.n_neurons == src.n_neurons and len(edges) == src.n_edges
+        pre, post = edges[:, 0].astype(int) - 1, edges[:, 1].astype(int) - 1
+        assert (pre != post).all()  # no self-loops
+        assert len(set(zip(pre, post, strict=True))) == len(edges)  # without replacement
+        assert ((edges[:, 2] >= 0.01) & (edges[:, 2] <= 1.0)).all()
+        graph = csr_matrix((np.ones(len(pre)), (pre, post)), shape=(row.n_neurons,) * 2)
+        assert connected_components(graph, directed=True, connection="weak")[0] == 1
+        assert list(row.baseline_seeds) == list(src.baseline_seeds)
+    again = tmp_path / "again"
+    assert main(["pool", "control.enabled=true", f"control.source_pool={pool_dir}",
+                 "executor=serial", f"out={again}"]) == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(again), control)  # seeded
+
+
+SMALL_SWEEP = ["experiment=primary", "executor=serial", "chunk=1", "filter.per_stratum=2",
+               "grid.eta=[-0.02,0.0,0.02]", "grid.decay=[0.0,0.01]", "seeds=[42,43,44,45]"]
+
+
+def sweep_args(pool: Path, tmp: Path, *extra: str) -> list[str]:
+    return ["sweep", *SMALL_SWEEP, f"pool={pool}", f"out={tmp / 'sweep'}",
+            f"tracking_uri=sqlite:///{tmp / 'mlflow.db'}", *extra]
+
+
+def test_small_sweep_rows(pool_dir, tmp_path):
+    assert main(sweep_args(pool_dir, tmp_path, "analyze=false")) == 0
+    rows = pd.read_parquet(tmp_path / "sweep")
+    pool = pd.read_parquet(pool_dir)
+    per_stratum = pool.groupby("stratum").size().clip(upper=2)
+    assert rows.network_id.nunique() == per_stratum.sum()
+    assert len(rows) == per_stratum.sum() * 6
+    assert sorted(set(zip(rows.eta, rows.decay, strict=True))) == [
+        (e, d) for e in (-0.02, 0.0, 0.02) for d in (0.0, 0.01)]
+    for row in rows.itertuples():
+        assert len(row.rewards) == 4 and len(row.baseline_rewards) == 4
+        if row.eta == 0.0:  # a frozen grid point is the baseline, episode by episode
+            assert list(row.rewards) == list(row.baseline_rewards)
+            assert max(row.mean_abs_dw) == 0.0
+        assert pd.isna(row.variant) and row.protocol == "always"
+
+
+def _sweep_rows(directory: Path) -> pd.DataFrame:
+    rows = pd.read_parquet(directory)
+    for col in rows.columns:
+        if rows[col].dtype == object and isinstance(rows[col].iloc[0], np.ndarray):
+            rows[col] = rows[col].map(tuple)
+    return rows.sort_values(["network_id", "eta", "decay"]).reset_index(drop=True)
+
+
+def test_sweep_kill_and_resume_gives_the_same_rows(pool_dir, tmp_path):
+    ref = tmp_path / "ref"
+    assert main(sweep_args(pool_dir, ref, "analyze=false")) == 0
+    victim = tmp_path / "victim"
+    args = sweep_args(pool_dir, victim, "analyze=false")
+    proc = subprocess.Popen([sys.executable, "-m", "morphoplast.runs.cli", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if len(list((victim / "sweep").glob("part-*.parquet"))) >= 2:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the sweep ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    total = len(list((ref / "sweep").glob("part-*.parquet")))
+    assert len(list((victim / "sweep").glob("part-*.parquet"))) < total
+    assert main(args) == 0
+    pd.testing.assert_frame_equal(_sweep_rows(victim / "sweep"), _sweep_rows(ref / "sweep"))
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("grid.eta=[]", "grid.eta must list at least one value"),
+        ("grid.decay=[0.1,0.1]", "grid.decay repeats a value"),
+        ("grid.decay=[2.0]", "grid.decay values must lie in [0, 1]"),
+        ("variant=moon_gravity", "unknown variant 'moon_gravity'"),
+        ("protocol=sometimes", "unknown protocol"),
+        ("filter.strata=[excellent]", "unknown strata"),
+        ("task=acrobot", "is a cartpole pool"),
+    ],
+)
+def test_bad_sweeps_fail_before_any_work(pool_dir, tmp_path, override, message):
+    result = cli(*sweep_args(pool_dir, tmp_path, override))
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr
+    assert not (tmp_path / "sweep").exists()
+
+
+@pytest.fixture(scope="module")
+def golden_pool(tmp_path_factory):
+    """The golden non-stationary networks pooled with their published genomes (1 in 5)."""
+    ids = sorted({r["network_id"] for r in load_golden("cartpole_nonstationary")})[::5]
+    records = [r for r in load_golden("cartpole_networks") if r["network_id"] in set(ids)]
+    tmp = tmp_path_factory.mktemp("golden_pool")
+    (tmp / "genomes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    assert main(["pool", f"input={tmp / 'genomes.jsonl'}", "executor=serial",
+                 f"out={tmp / 'pool'}"]) == 0
+    return tmp / "pool", set(ids)
+
+
+@pytest.mark.parametrize("variant", ["heavy_pole", "gravity_2x"])
+@pytest.mark.parametrize("protocol", ["always", "off_on"])
+def test_sweep_reproduces_the_golden_nonstationary_rows(golden_pool, tmp_path, variant,
+                                                        protocol):
+    pool, ids = golden_pool
+    name = f"{'nonstationary' if protocol == 'always' else 'off_on'}_{variant}"
+    assert main(["sweep", f"experiment={name}", "filter.strata=null", f"pool={pool}",
+                 f"out={tmp_path / 'sweep'}", "executor=serial", "analyze=false"]) == 0
+    rows = pd.read_parquet(tmp_path / "sweep").set_index(["network_id", "eta", "decay"])
+    golden = [r for r in load_golden("cartpole_nonstationary") if r["network_id"] in ids
+              and r["variant"] == variant and r["protocol"] == protocol]
+    same = 0
+    for g in golden:
+        row = rows.loc[(g["network_id"], g["eta"], g["decay"])]
+        got = (np.mean(row.baseline_rewards), np.mean(row.rewards),
+               np.mean(row.phase1_rewards), np.mean(row.phase2_rewards))
+        want = (g["baseline_total_reward"], g["plastic_total_reward"],
+                g["plastic_phase1_reward"], g["plastic_phase2_reward"])
+        same += all(abs(a - b) <= 1e-9 for a, b in zip(got, want, strict=True))
+    assert len(golden) == len(ids) * 22
+    assert same / len(golden) >= 0.99
