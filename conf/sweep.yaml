@@ -24,6 +24,7 @@ protocol: always            # always | off_on
 rule: hebbian_decay
 chunk: 50                   # networks per Parquet part (the unit of resume)
 out: outputs/sweeps/${name}
-analyze: true
+analyze: true               # analyse when done (morphoplast analyze)
+analysis_out: outputs/analysis/${name}
 tracking_uri: sqlite:///mlflow.db
 mlflow_experiment: sweeps

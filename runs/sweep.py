@@ -24,7 +24,6 @@ from ..envs.tasks import STRATA, task_spec
 from ..evaluation.evaluator import Episodes, Points, evaluate
 from ..evo.executors import make_executor
 from ..plasticity.rules import PROTOCOLS, get_rule
-from . import tracking
 from .errors import UsageError
 from .parts import PartWriter, read_manifest, read_parts
 from .pool import _run_chunks, network_of
@@ -187,20 +186,6 @@ def sweep_command(cfg: DictConfig) -> int:
     if cfg.analyze:
         from .analyze import analyze_sweeps
 
-        analyze_sweeps({cfg.name: Path(cfg.out)}, Path(cfg.out) / "analysis", cfg.tracking_uri,
+        analyze_sweeps({cfg.name: Path(cfg.out)}, Path(cfg.analysis_out), cfg.tracking_uri,
                        cfg.mlflow_experiment, task=spec.task)
     return 0
-
-
-def log_sweep(uri: str, experiment: str, name: str, directory: Path, metrics: dict,
-              artifacts: list[Path]) -> None:
-    client = tracking.client_for(uri)
-    exp_id = tracking.experiment_id(client, experiment)
-    manifest = read_manifest(directory)
-    run = tracking.open_run(client, exp_id, f"sweep/{name}/{manifest['fingerprint'][:12]}",
-                            name, tags={"sweep": name})
-    settings = manifest["settings"]
-    tracking.log_params(client, run.info.run_id, {k: v for k, v in settings.items()})
-    tracking.log_step_metrics(client, run.info.run_id, 0, metrics, int(time.time() * 1000))
-    tracking.log_files(client, run.info.run_id, artifacts, "analysis")
-    tracking.mark_done(client, run.info.run_id)

@@ -77,10 +77,12 @@ def logged_steps(client: MlflowClient, run_id: str, metric: str) -> set[int]:
 
 def log_step_metrics(client: MlflowClient, run_id: str, step: int, values: dict[str, Any],
                      timestamp_ms: int = 0) -> None:
-    """All of one step's metrics in one batch (one transaction in the SQL store)."""
+    """One step's metrics in batches of 1000 (MLflow's limit); a GA generation's ~20
+    metrics are one batch, i.e. one transaction in the SQL store."""
     metrics = [Metric(k, float(v), timestamp_ms, step) for k, v in values.items()
                if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)]
-    client.log_batch(run_id, metrics=metrics)
+    for i in range(0, len(metrics), 1000):
+        client.log_batch(run_id, metrics=metrics[i : i + 1000])
 
 
 @contextmanager

@@ -122,6 +122,32 @@ def test_small_sweep_rows(pool_dir, tmp_path):
         assert pd.isna(row.variant) and row.protocol == "always"
 
 
+def test_small_sweep_end_to_end_with_analysis_and_mlflow(pool_dir, tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    analysis = tmp_path / "analysis"
+    assert main(sweep_args(pool_dir, tmp_path, f"analysis_out={analysis}")) == 0
+    strata = pd.read_csv(analysis / "tables" / "strata.csv")
+    rows = pd.read_parquet(tmp_path / "sweep")
+    assert set(strata.stratum) == set(rows.stratum)
+    for row in strata.itertuples():  # the oracle gain is the best point's mean gain
+        sub = rows[rows.stratum == row.stratum]
+        gains = sub.assign(gain=[np.mean(a) - np.mean(b) for a, b in
+                                 zip(sub.rewards, sub.baseline_rewards, strict=True)])
+        oracle = gains.groupby("network_id").gain.max().mean()
+        assert row.oracle_gain == pytest.approx(oracle)
+    assert "Oracle" in (analysis / "report.md").read_text()
+    figures = list((analysis / "figures").glob("*.png"))
+    assert any(f.name.startswith("heatmap") for f in figures)
+    assert all(f.stat().st_size > 5_000 for f in figures)
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("sweeps")
+    (run,) = client.search_runs([exp.experiment_id], "tags.analysis = 'true'")
+    assert run.info.status == "FINISHED" and len(run.data.metrics) > 10
+    assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {"report.md", "tables",
+                                                                         "figures"}
+
+
 def _sweep_rows(directory: Path) -> pd.DataFrame:
     rows = pd.read_parquet(directory)
     for col in rows.columns:
