@@ -17,7 +17,6 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-
 from morphoplast.evo.algorithm import GASettings, run_ga
 from morphoplast.evo.conditions import make_condition
 from morphoplast.evo.executors import make_executor
@@ -39,14 +38,19 @@ def main() -> None:
     executor = make_executor("processes", workers=args.workers)
     try:
         executor.map(partial(individual_fitness, task), [])  # start the pool
-        executor.map(partial(individual_fitness, task),  # warm each worker's numba cache
-                     [toolbox.individual(np.random.default_rng(0)).to_dict()
-                      for _ in range(args.workers)])
+        executor.map(
+            partial(individual_fitness, task),  # warm each worker's numba cache
+            [toolbox.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
+        )
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            result = run_ga(toolbox, settings, args.seed,
-                            partial(executor.map, partial(individual_fitness, task)),
-                            Path(tmp) / "checkpoint.json")
+            result = run_ga(
+                toolbox,
+                settings,
+                args.seed,
+                partial(executor.map, partial(individual_fitness, task)),
+                Path(tmp) / "checkpoint.json",
+            )
             seconds = time.perf_counter() - t0
     finally:
         executor.close()
@@ -55,15 +59,23 @@ def main() -> None:
     slots = 50 * generations
     print(f"machine: {os.cpu_count()} cores; {args.workers} worker processes")
     print(f"condition C, CartPole 10x10, population 50, {generations} evaluated generations")
-    print(f"wall time {seconds:.1f} s ({seconds / 60:.2f} min); target < 600 s for 201 "
-          f"generations: {'OK' if seconds * 201 / generations < 600 else 'ABOVE TARGET'}")
-    print(f"{evaluations} distinct evaluations (of {slots} individual slots; the rest cached): "
-          f"{evaluations / seconds:.1f} evaluations/s, {slots / seconds:.1f} individuals/s")
-    print(f"final best fitness {result.history[-1]['best_fitness']:.4f}, "
-          f"eta {result.history[-1]['best_eta']:+.4f}")
+    print(
+        f"wall time {seconds:.1f} s ({seconds / 60:.2f} min); target < 600 s for 201 "
+        f"generations: {'OK' if seconds * 201 / generations < 600 else 'ABOVE TARGET'}"
+    )
+    print(
+        f"{evaluations} distinct evaluations (of {slots} individual slots; the rest cached): "
+        f"{evaluations / seconds:.1f} evaluations/s, {slots / seconds:.1f} individuals/s"
+    )
+    print(
+        f"final best fitness {result.history[-1]['best_fitness']:.4f}, "
+        f"eta {result.history[-1]['best_eta']:+.4f}"
+    )
     full = seconds * 201 / generations
-    print(f"published: ~6-7 h per run with 8 workers -> {PUBLISHED_SECONDS / full:.0f}x faster "
-          f"here with {args.workers} workers")
+    print(
+        f"published: ~6-7 h per run with 8 workers -> {PUBLISHED_SECONDS / full:.0f}x faster "
+        f"here with {args.workers} workers"
+    )
 
 
 if __name__ == "__main__":

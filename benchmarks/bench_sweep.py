@@ -28,7 +28,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from morphoplast.development import grow_network, random_genome
 from morphoplast.runs.pool import PoolSpec, genome_chunk
 from morphoplast.runs.sweep import SweepSpec, network_rows
@@ -36,24 +35,95 @@ from morphoplast.runs.sweep import SweepSpec, network_rows
 GOLDEN = Path(__file__).resolve().parents[2] / "shared" / "golden"
 SEEDS = tuple(range(42, 62))
 PRIMARY = dict(
-    etas=(-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01, 0.015,
-          0.02, 0.03, 0.05),
-    decays=(0.0, 1e-5, 1e-4, 1e-3, 1e-2))
+    etas=(
+        -0.05,
+        -0.04,
+        -0.03,
+        -0.025,
+        -0.02,
+        -0.015,
+        -0.01,
+        -0.005,
+        0.0,
+        0.005,
+        0.01,
+        0.015,
+        0.02,
+        0.03,
+        0.05,
+    ),
+    decays=(0.0, 1e-5, 1e-4, 1e-3, 1e-2),
+)
 EXTENDED = dict(
-    etas=tuple(sorted({0.0} | {s * v for s in (1, -1) for v in (
-        0.005, 0.01, 0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)})),
-    decays=(0.0, 1e-4, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1))
-NS22 = dict(etas=(-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2),
-            decays=(0.0, 0.01))
+    etas=tuple(
+        sorted(
+            {0.0}
+            | {
+                s * v
+                for s in (1, -1)
+                for v in (
+                    0.005,
+                    0.01,
+                    0.02,
+                    0.03,
+                    0.05,
+                    0.07,
+                    0.1,
+                    0.15,
+                    0.2,
+                    0.25,
+                    0.3,
+                    0.35,
+                    0.4,
+                    0.45,
+                    0.5,
+                )
+            }
+        )
+    ),
+    decays=(0.0, 1e-4, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1),
+)
+NS22 = dict(
+    etas=(-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2), decays=(0.0, 0.01)
+)
 DOSE = dict(etas=(-0.2, -0.1, -0.05, -0.03, -0.01, 0.0), decays=(0.01,))
 ACRO_EXT = dict(
-    etas=tuple(sorted({0.0} | {s * v for s in (1, -1) for v in (
-        5e-5, 1e-4, 3e-4, 5e-4, 7e-4, 1e-3, 2e-3, 3e-3, 5e-3, 7e-3, 0.01, 0.02, 0.03, 0.05,
-        0.1)})),
-    decays=(0.0, 1e-4, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1))
+    etas=tuple(
+        sorted(
+            {0.0}
+            | {
+                s * v
+                for s in (1, -1)
+                for v in (
+                    5e-5,
+                    1e-4,
+                    3e-4,
+                    5e-4,
+                    7e-4,
+                    1e-3,
+                    2e-3,
+                    3e-3,
+                    5e-3,
+                    7e-3,
+                    0.01,
+                    0.02,
+                    0.03,
+                    0.05,
+                    0.1,
+                )
+            }
+        )
+    ),
+    decays=(0.0, 1e-4, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1),
+)
 # Published pool composition (paper, section 3.2 / Acrobot section 4.4)
-CARTPOLE_STRATA = {"weak": 47_638, "low_mid": 1_235, "high_mid": 256, "near_perfect": 102,
-                   "perfect": 769}
+CARTPOLE_STRATA = {
+    "weak": 47_638,
+    "low_mid": 1_235,
+    "high_mid": 256,
+    "near_perfect": 102,
+    "perfect": 769,
+}
 ACROBOT_NONWEAK = 513
 CONTROL_NETWORKS = 11_810
 PUBLISHED_CORE_HOURS = 7_700
@@ -65,14 +135,23 @@ def golden(name: str) -> list[dict]:
 
 
 def pool_rows_of(records: list[dict]) -> list[dict]:
-    return [{"network_id": r["network_id"], "source": "morphonas", "stratum": r["stratum"],
-             "genome": json.dumps(r["genome"]), "edges": None, "n_neurons": r["n_neurons"]}
-            for r in records]
+    return [
+        {
+            "network_id": r["network_id"],
+            "source": "morphonas",
+            "stratum": r["stratum"],
+            "genome": json.dumps(r["genome"]),
+            "edges": None,
+            "n_neurons": r["n_neurons"],
+        }
+        for r in records
+    ]
 
 
 def seconds_per_point(task, grid, variant, switch_steps, protocol, rows) -> float:
-    spec = SweepSpec(task, grid["etas"], grid["decays"], SEEDS, variant, switch_steps,
-                     protocol, "hebbian_decay")
+    spec = SweepSpec(
+        task, grid["etas"], grid["decays"], SEEDS, variant, switch_steps, protocol, "hebbian_decay"
+    )
     network_rows(spec, rows[:1])  # compile / warm caches
     t0 = time.perf_counter()
     network_rows(spec, rows)
@@ -94,8 +173,13 @@ def main() -> None:
         group = [r for r in cartpole if r["stratum"] == s]
         take = rng.choice(len(group), size=min(args.per_stratum, len(group)), replace=False)
         by_stratum[s] = pool_rows_of([group[i] for i in sorted(take)])
-    weak_rows = [r for r in genome_chunk(PoolSpec("cartpole", 3_000_000, 4 * args.weak, 10, 10),
-                                         0, 4 * args.weak) if r["stratum"] == "weak"]
+    weak_rows = [
+        r
+        for r in genome_chunk(
+            PoolSpec("cartpole", 3_000_000, 4 * args.weak, 10, 10), 0, 4 * args.weak
+        )
+        if r["stratum"] == "weak"
+    ]
     by_stratum["weak"] = weak_rows[: args.weak]
     print(f"machine: {os.cpu_count()} cores; per-core figures from one process")
 
@@ -119,18 +203,24 @@ def main() -> None:
         print(f"  {s:<13} {rate:9.1f} /s  ({1000 / rate:.2f} ms each)")
     pool_mix = sum(CARTPOLE_STRATA[s] * cost["primary", s] for s in CARTPOLE_STRATA)
     pool_rate = sum(CARTPOLE_STRATA.values()) / pool_mix
-    print(f"  published pool mix: {pool_rate:.1f} evaluations/s/core, "
-          f"{args.workers * pool_rate:.1f}/s on {args.workers} cores")
+    print(
+        f"  published pool mix: {pool_rate:.1f} evaluations/s/core, "
+        f"{args.workers * pool_rate:.1f}/s on {args.workers} cores"
+    )
 
-    acro = pool_rows_of([r for r in golden("acrobot_networks") if r["stratum"] != "weak"][
-        : max(2, args.per_stratum // 2)])
+    acro = pool_rows_of(
+        [r for r in golden("acrobot_networks") if r["stratum"] != "weak"][
+            : max(2, args.per_stratum // 2)
+        ]
+    )
     acro_cost = {
         "acrobot_static": seconds_per_point("acrobot", NS22, None, (None,), "always", acro),
-        "acrobot_ns": seconds_per_point("acrobot", NS22, "link2_mass_2x", (50,), "always",
-                                        acro),
+        "acrobot_ns": seconds_per_point("acrobot", NS22, "link2_mass_2x", (50,), "always", acro),
     }
-    print(f"  acrobot (22 points): {1 / acro_cost['acrobot_static']:.1f} evaluations/s/core "
-          f"static, {1 / acro_cost['acrobot_ns']:.1f} non-stationary")
+    print(
+        f"  acrobot (22 points): {1 / acro_cost['acrobot_static']:.1f} evaluations/s/core "
+        f"static, {1 / acro_cost['acrobot_ns']:.1f} non-stationary"
+    )
 
     # pool generation: seconds per sampled seed (develop + validity + baseline if valid)
     t0 = time.perf_counter()
@@ -158,44 +248,65 @@ def main() -> None:
         "OFF->ON 2 variants x 2,362 x 22": 2 * 22 * mix("off_on", nonweak),
         "dose-response 2,362 x 6 x 4": 6 * 4 * mix("dose", nonweak),
         "Acrobot pool 5,000 genomes": 5_000 * acro_seed_cost,
-        "Acrobot 513 x (22 + 248) static + non-stationary": ACROBOT_NONWEAK * 270 * (
-            acro_cost["acrobot_static"] + acro_cost["acrobot_ns"]),
+        "Acrobot 513 x (22 + 248) static + non-stationary": ACROBOT_NONWEAK
+        * 270
+        * (acro_cost["acrobot_static"] + acro_cost["acrobot_ns"]),
         "random-RNN control 11,810 x 75": 75 * CONTROL_NETWORKS * cost["primary", "low_mid"],
     }
     total = sum(programme.values())
     print("\nprojected programme on this machine (core-hours):")
     for name, seconds in programme.items():
         print(f"  {name:<52} {seconds / 3600:8.2f}")
-    print(f"  {'total':<52} {total / 3600:8.2f}  (published {PUBLISHED_CORE_HOURS:,}: "
-          f"{PUBLISHED_CORE_HOURS * 3600 / total:.0f}x; target < 100: "
-          f"{'OK' if total / 3600 < 100 else 'ABOVE TARGET'})")
-    print(f"  wall time on {args.workers} cores: {total / 3600 / args.workers:.1f} h; "
-          f"non-weak networks counted: {n_nonweak}")
+    print(
+        f"  {'total':<52} {total / 3600:8.2f}  (published {PUBLISHED_CORE_HOURS:,}: "
+        f"{PUBLISHED_CORE_HOURS * 3600 / total:.0f}x; target < 100: "
+        f"{'OK' if total / 3600 < 100 else 'ABOVE TARGET'})"
+    )
+    print(
+        f"  wall time on {args.workers} cores: {total / 3600 / args.workers:.1f} h; "
+        f"non-weak networks counted: {n_nonweak}"
+    )
 
     # 3. peak memory of real sweeps of two pool sizes
     print("\npeak memory of `morphoplast sweep experiment=primary` (2 workers):")
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.memory_networks:
             pool = Path(tmp) / f"pool{n}"
-            subprocess.run([sys.executable, "-m", "morphoplast.runs.cli", "pool",
-                            f"n_seeds={int(n / 0.27)}", f"out={pool}", "executor=serial"],
-                           check=True, capture_output=True)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "morphoplast.runs.cli",
+                    "pool",
+                    f"n_seeds={int(n / 0.27)}",
+                    f"out={pool}",
+                    "executor=serial",
+                ],
+                check=True,
+                capture_output=True,
+            )
             code = (
                 "import resource, sys; from morphoplast.runs.cli import main; "
                 f"rc = main(['sweep', 'experiment=primary', 'pool={pool}', "
                 f"'out={Path(tmp) / f'sweep{n}'}', 'analyze=false', "
                 f"'executor.workers={args.workers}']); "
                 "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
-                "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+                "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+            )
             t0 = time.perf_counter()
-            out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
-                                 text=True).stdout.split()
+            out = subprocess.run(
+                [sys.executable, "-c", code], check=True, capture_output=True, text=True
+            ).stdout.split()
             seconds = time.perf_counter() - t0
             parent, child = int(out[-2]) / 1024, int(out[-1]) / 1024
-            print(f"  {n:>6} networks x 75 points: {seconds:6.1f} s; peak RSS main "
-                  f"{parent:.0f} MiB, largest worker {child:.0f} MiB")
-    print(f"this process: peak RSS "
-          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+            print(
+                f"  {n:>6} networks x 75 points: {seconds:6.1f} s; peak RSS main "
+                f"{parent:.0f} MiB, largest worker {child:.0f} MiB"
+            )
+    print(
+        f"this process: peak RSS "
+        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
+    )
 
 
 if __name__ == "__main__":

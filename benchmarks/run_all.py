@@ -8,16 +8,23 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-QUICK = {"bench_campaign.py": ["--generations", "20"],
-         "bench_sweep.py": ["--per-stratum", "3", "--weak", "20", "--memory-networks", "60",
-                            "240"]}
+QUICK = {
+    "bench_campaign.py": ["--generations", "20"],
+    "bench_sweep.py": ["--per-stratum", "3", "--weak", "20", "--memory-networks", "60", "240"],
+}
 
 
 def main() -> int:
     quick = "--quick" in sys.argv[1:]
     failed = []
-    for name in ("bench_development.py", "bench_envs.py", "bench_controller.py",
-                 "bench_evaluator.py", "bench_campaign.py", "bench_sweep.py"):
+    for name in (
+        "bench_development.py",
+        "bench_envs.py",
+        "bench_controller.py",
+        "bench_evaluator.py",
+        "bench_campaign.py",
+        "bench_sweep.py",
+    ):
         print(f"\n===== {name} =====", flush=True)
         args = QUICK.get(name, []) if quick else []
         if subprocess.run([sys.executable, str(HERE / name), *args]).returncode:

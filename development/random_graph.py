@@ -35,8 +35,9 @@ def random_connections(n_neurons: int, n_edges: int, rng: np.random.Generator) -
         if weakly_connected(n_neurons, source, target):
             break
     else:
-        raise RuntimeError(f"no weakly connected graph with N={n_neurons}, E={n_edges} "
-                           f"in {MAX_TRIES} draws")
+        raise RuntimeError(
+            f"no weakly connected graph with N={n_neurons}, E={n_edges} in {MAX_TRIES} draws"
+        )
     weight = rng.uniform(*WEIGHT_RANGE, size=n_edges)
     order = np.lexsort((target, source))
     ids = np.arange(1, n_neurons + 1, dtype=np.int64)

@@ -10,7 +10,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from ..controller import dense_weights, matvec_tanh_numpy, uses_sequential_sum
+from ..controller import (
+    check_numpy_matches_reference,
+    dense_weights,
+    matvec_tanh_numpy,
+    uses_sequential_sum,
+)
 from ..development.network import Network
 from ..plasticity.rules import OFF_ON, get_rule
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
@@ -21,10 +26,12 @@ def observation_encoder(space: gym.Space):
     if isinstance(space, gym.spaces.Box):
         return lambda obs: np.asarray(obs, dtype=np.float32).ravel()
     if isinstance(space, gym.spaces.Discrete):
+
         def one_hot(obs):
             v = np.zeros(space.n, dtype=np.float32)
             v[int(obs) - space.start] = 1.0
             return v
+
         return one_hot
     raise ValueError(f"observation space {space} is not Box or Discrete")
 
@@ -41,10 +48,18 @@ def task_dims(env: gym.Env) -> tuple[int, int]:
     raise ValueError(f"observation space {space} is not Box or Discrete")
 
 
-def rollout_gym(net: Network, env: gym.Env, eta: float, decay: float, protocol: int,
-                seed: int, rule: str = "hebbian_decay") -> np.ndarray:
+def rollout_gym(
+    net: Network,
+    env: gym.Env,
+    eta: float,
+    decay: float,
+    protocol: int,
+    seed: int,
+    rule: str = "hebbian_decay",
+) -> np.ndarray:
     """One episode from ``env.reset(seed=seed)``; returns the per-episode statistics vector
     (same layout as the compiled rollout's ``stats[point, episode]``)."""
+    check_numpy_matches_reference()  # once per process: is this NumPy the reference's?
     update = get_rule(rule).numpy
     encode = observation_encoder(env.observation_space)
     n, n_edges = net.n_neurons, net.n_edges

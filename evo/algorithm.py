@@ -38,12 +38,15 @@ class GASettings:
             raise ValueError(f"ga.generations must be >= 0, got {self.generations}")
         if not 0 <= self.elites < self.population:
             raise ValueError(
-                f"ga.elites must be in [0, population) = [0, {self.population}), got {self.elites}")
+                f"ga.elites must be in [0, population) = [0, {self.population}), got {self.elites}"
+            )
         if not 0.0 < self.parents_fraction <= 1.0:
             raise ValueError(f"ga.parents_fraction must be in (0, 1], got {self.parents_fraction}")
         if self.n_parents < 2:
-            raise ValueError(f"ga.parents_fraction x population gives {self.n_parents} parent(s); "
-                             "crossover needs 2")
+            raise ValueError(
+                f"ga.parents_fraction x population gives {self.n_parents} parent(s); "
+                "crossover needs 2"
+            )
         if not 0.0 <= self.mutation_rate <= 1.0:
             raise ValueError(f"ga.mutation_rate must be in [0, 1], got {self.mutation_rate}")
 
@@ -117,8 +120,15 @@ def generation_stats(generation: int, population, n_evaluated: int, seconds: flo
 
 
 # -- checkpoints --------------------------------------------------------------------------
-def save_checkpoint(path: Path, run_seed: int, settings: GASettings, generation: int,
-                    population, history: list[dict], cache: dict) -> None:
+def save_checkpoint(
+    path: Path,
+    run_seed: int,
+    settings: GASettings,
+    generation: int,
+    population,
+    history: list[dict],
+    cache: dict,
+) -> None:
     """Atomic JSON checkpoint: written beside, then renamed over the old one."""
     data = {
         "format": CHECKPOINT_FORMAT,
@@ -149,13 +159,16 @@ def load_checkpoint(path: Path, run_seed: int, settings: GASettings) -> dict | N
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
-        raise ValueError(f"checkpoint {path} is not valid JSON ({exc}); move it away to "
-                         "restart this run") from None
+        raise ValueError(
+            f"checkpoint {path} is not valid JSON ({exc}); move it away to restart this run"
+        ) from None
     if data.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a {CHECKPOINT_FORMAT} file")
     if data["run_seed"] != run_seed or data["settings"] != asdict(settings):
-        raise ValueError(f"checkpoint {path} belongs to another run (seed {data['run_seed']}, "
-                         f"settings {data['settings']}); use another output directory")
+        raise ValueError(
+            f"checkpoint {path} belongs to another run (seed {data['run_seed']}, "
+            f"settings {data['settings']}); use another output directory"
+        )
     return data
 
 
@@ -166,9 +179,14 @@ class RunResult:
     best: Any
 
 
-def run_ga(toolbox, settings: GASettings, run_seed: int, evaluate_many: EvaluateMany,
-           checkpoint: Path, on_generation: Callable[[dict, list], None] | None = None
-           ) -> RunResult:
+def run_ga(
+    toolbox,
+    settings: GASettings,
+    run_seed: int,
+    evaluate_many: EvaluateMany,
+    checkpoint: Path,
+    on_generation: Callable[[dict, list], None] | None = None,
+) -> RunResult:
     """Evolve, checkpointing every generation; resumes from ``checkpoint`` if it exists."""
     state = load_checkpoint(checkpoint, run_seed, settings)
     if state is None:

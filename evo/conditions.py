@@ -45,16 +45,20 @@ class Condition:
 def make_condition(name: str, task: str, **overrides) -> Condition:
     """Condition A, B or C for ``task`` with the paper's values, any field overridable."""
     if task not in TASK_PLASTICITY:
-        raise ValueError(f"no plasticity defaults for task {task!r}; known: {sorted(TASK_PLASTICITY)}")
+        raise ValueError(
+            f"no plasticity defaults for task {task!r}; known: {sorted(TASK_PLASTICITY)}"
+        )
     defaults = TASK_PLASTICITY[task]
     base = {
         "A": dict(name="A", evolved=False),
         "B": dict(name="B", evolved=False, eta=defaults["fixed"][0], decay=defaults["fixed"][1]),
-        "C": dict(name="C", evolved=True, eta_range=defaults["eta_range"],
-                  eta_sigma=defaults["eta_sigma"]),
+        "C": dict(
+            name="C", evolved=True, eta_range=defaults["eta_range"], eta_sigma=defaults["eta_sigma"]
+        ),
     }
     if name not in base:
         raise ValueError(f"unknown condition {name!r}; conditions are A, B, C")
-    fields = base[name] | {k: (tuple(v) if isinstance(v, list) else v)
-                           for k, v in overrides.items() if v is not None}
+    fields = base[name] | {
+        k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items() if v is not None
+    }
     return Condition(**fields)

@@ -85,9 +85,12 @@ class DaskExecutor:
         if address:
             self._client = Client(address)
         else:
-            self._cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                                         threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+            self._cluster = LocalCluster(
+                n_workers=workers or os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
             self._client = Client(self._cluster)
         self.workers = len(self._client.scheduler_info()["workers"]) or 1
 
@@ -107,8 +110,9 @@ class DaskExecutor:
             self._cluster.close()
 
 
-def make_executor(kind: str = "serial", workers: int | None = None,
-                  address: str | None = None) -> Any:
+def make_executor(
+    kind: str = "serial", workers: int | None = None, address: str | None = None
+) -> Any:
     if kind == "serial":
         return SerialExecutor()
     if kind == "processes":

@@ -49,7 +49,9 @@ class MorphoIndividual:
         return {"genome": self.genome.to_dict(), "eta": self.eta, "decay": self.decay}
 
     def __repr__(self) -> str:
-        return f"MorphoIndividual(eta={self.eta:+.4g}, decay={self.decay:.4g}, key={self.key()[:8]})"
+        return (
+            f"MorphoIndividual(eta={self.eta:+.4g}, decay={self.decay:.4g}, key={self.key()[:8]})"
+        )
 
 
 if not hasattr(creator, "FitnessMax"):
@@ -63,8 +65,9 @@ def make_individual(genome: Genome, eta: float = 0.0, decay: float = 0.0):
 
 
 def individual_from_dict(data: dict[str, Any]):
-    ind = make_individual(Genome.from_dict(data["genome"]), data.get("eta", 0.0),
-                          data.get("decay", 0.0))
+    ind = make_individual(
+        Genome.from_dict(data["genome"]), data.get("eta", 0.0), data.get("decay", 0.0)
+    )
     if data.get("fitness") is not None:
         ind.fitness.values = (float(data["fitness"]),)
     return ind
@@ -93,7 +96,8 @@ class Operators:
             raise ValueError(f"unknown crossover {self.crossover!r}; use morphonas or uniform")
         if self.mutation not in ("morphonas", "gaussian", "polynomial"):
             raise ValueError(
-                f"unknown mutation {self.mutation!r}; use morphonas, gaussian or polynomial")
+                f"unknown mutation {self.mutation!r}; use morphonas, gaussian or polynomial"
+            )
         if not 0.0 <= self.indpb <= 1.0:
             raise ValueError(f"operators.indpb must be in [0, 1], got {self.indpb}")
 
@@ -121,14 +125,16 @@ def _vector_mutation(g: Genome, rng: np.random.Generator, ops: Operators) -> Gen
     return decode(np.clip(v, 0.0, 1.0))
 
 
-def make_toolbox(condition: Condition, shape: GenomeShape,
-                 operators: Operators | None = None) -> base.Toolbox:
+def make_toolbox(
+    condition: Condition, shape: GenomeShape, operators: Operators | None = None
+) -> base.Toolbox:
     ops = operators or Operators()
     toolbox = base.Toolbox()
 
     def individual(rng: np.random.Generator):
-        genome = random_genome(rng, shape.size_x, shape.size_y, shape.max_growth_steps,
-                               shape.num_morphogens)
+        genome = random_genome(
+            rng, shape.size_x, shape.size_y, shape.max_growth_steps, shape.num_morphogens
+        )
         if condition.evolved:
             eta = rng.uniform(*condition.eta_range)
             decay = rng.uniform(*condition.decay_range)
@@ -157,11 +163,13 @@ def make_toolbox(condition: Condition, shape: GenomeShape,
         eta, decay = ind.eta, ind.decay
         if condition.evolved:
             if rng.random() < condition.gene_mutation_rate:
-                eta = float(np.clip(eta + rng.normal(0.0, condition.eta_sigma),
-                                    *condition.eta_range))
+                eta = float(
+                    np.clip(eta + rng.normal(0.0, condition.eta_sigma), *condition.eta_range)
+                )
             if rng.random() < condition.gene_mutation_rate:
-                decay = float(np.clip(decay + rng.normal(0.0, condition.decay_sigma),
-                                      *condition.decay_range))
+                decay = float(
+                    np.clip(decay + rng.normal(0.0, condition.decay_sigma), *condition.decay_range)
+                )
         return make_individual(genome, eta, decay)
 
     toolbox.register("individual", individual)
@@ -169,8 +177,12 @@ def make_toolbox(condition: Condition, shape: GenomeShape,
     toolbox.register("mate", mate)
     toolbox.register("mutate", mutate_individual)
     toolbox.register("select", select_best)
-    toolbox.register("clone", lambda ind: individual_from_dict(
-        ind.to_dict() | {"fitness": ind.fitness.values[0] if ind.fitness.valid else None}))
+    toolbox.register(
+        "clone",
+        lambda ind: individual_from_dict(
+            ind.to_dict() | {"fitness": ind.fitness.values[0] if ind.fitness.valid else None}
+        ),
+    )
     return toolbox
 
 

@@ -47,8 +47,9 @@ def hebbian_decay(p, h, w0, eta, lam):
     return np.float32(1.0 - lam) * p + np.float32(eta) * h
 
 
-def hebbian_decay_numpy(p: np.ndarray, h: np.ndarray, w0: np.ndarray, eta: float,
-                        lam: float) -> np.ndarray:
+def hebbian_decay_numpy(
+    p: np.ndarray, h: np.ndarray, w0: np.ndarray, eta: float, lam: float
+) -> np.ndarray:
     """The same rule as plain float32 NumPy (the oracle path)."""
     return np.float32(1.0 - lam) * p + np.float32(eta) * h
 
@@ -64,16 +65,20 @@ class Rule:
 RULES: dict[str, Rule] = {}
 
 
-def register_rule(name: str, kernel: Any, numpy_version: Any = None,
-                  frozen_at_zero_eta: bool = True) -> Rule:
+def register_rule(
+    name: str, kernel: Any, numpy_version: Any = None, frozen_at_zero_eta: bool = True
+) -> Rule:
     """Make ``kernel`` available as ``rule=name``. ``numpy_version`` (arrays in, array out)
     is used by the gymnasium oracle path; by default the kernel is applied element-wise."""
     if not hasattr(kernel, "py_func"):
         raise TypeError(f"rule {name!r}: the kernel must be a numba.njit function")
     if numpy_version is None:
+
         def numpy_version(p, h, w0, eta, lam, _k=kernel):
-            return np.array([_k(a, b, c, eta, lam) for a, b, c in zip(p, h, w0, strict=True)],
-                            dtype=np.float32)
+            return np.array(
+                [_k(a, b, c, eta, lam) for a, b, c in zip(p, h, w0, strict=True)], dtype=np.float32
+            )
+
     rule = Rule(name, kernel, numpy_version, frozen_at_zero_eta)
     RULES[name] = rule
     return rule
@@ -83,14 +88,18 @@ def get_rule(name: str) -> Rule:
     try:
         return RULES[name]
     except KeyError:
-        raise ValueError(f"unknown plasticity rule {name!r}; known rules: {sorted(RULES)}") from None
+        raise ValueError(
+            f"unknown plasticity rule {name!r}; known rules: {sorted(RULES)}"
+        ) from None
 
 
 def protocol_code(name: str) -> int:
     try:
         return PROTOCOLS[name]
     except KeyError:
-        raise ValueError(f"unknown protocol {name!r}; known protocols: {sorted(PROTOCOLS)}") from None
+        raise ValueError(
+            f"unknown protocol {name!r}; known protocols: {sorted(PROTOCOLS)}"
+        ) from None
 
 
 register_rule("hebbian_decay", hebbian_decay, hebbian_decay_numpy)

@@ -117,9 +117,27 @@ from scipy import stats
 from ..envs.tasks import STRATA
 
 # columns of a prepared frame (see prepare)
-PREPARED = ("row", "network_id", "source", "stratum", "condition", "variant", "switch_step",
-            "protocol", "eta", "decay", "n_episodes", "reward", "baseline", "gain", "gain_odd",
-            "gain_even", "dw1_sum", "dw2_sum", "n_phase2")
+PREPARED = (
+    "row",
+    "network_id",
+    "source",
+    "stratum",
+    "condition",
+    "variant",
+    "switch_step",
+    "protocol",
+    "eta",
+    "decay",
+    "n_episodes",
+    "reward",
+    "baseline",
+    "gain",
+    "gain_odd",
+    "gain_even",
+    "dw1_sum",
+    "dw2_sum",
+    "n_phase2",
+)
 GROUP = ["condition", "stratum"]  # one per-stratum table row per group
 UNIT = ["condition", "network_id"]  # one network
 _REQUIRED = ("network_id", "stratum", "eta", "decay", "rewards", "baseline_rewards")
@@ -188,8 +206,7 @@ class _Source:
             cat = pd.Categorical.from_codes(codes.astype(np.int64), categories=cats)
         else:
             col = self.sweep[name]
-            cat = col.array if isinstance(col.dtype, pd.CategoricalDtype) else \
-                pd.Categorical(col)
+            cat = col.array if isinstance(col.dtype, pd.CategoricalDtype) else pd.Categorical(col)
         if fill is not None:
             if "" in cat.categories:
                 cat = cat.remove_categories([""])
@@ -262,17 +279,24 @@ def prepare(sweep: pd.DataFrame | pa.Table, chunk_rows: int = 200_000) -> pd.Dat
     reward, baseline, g_odd, g_even = (np.full(n, np.nan) for _ in range(4))
     n_ep = np.zeros(n, dtype=np.int64)
     dw1, dw2, n2 = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
-    switch = (pd.to_numeric(pd.Series(src.scalars("switch_step")), errors="coerce")
-              .to_numpy(np.float64) if "switch_step" in src else np.full(n, np.nan))
-    has_dw = all(c in src for c in ("lengths", "phase1_mean_abs_dw",
-                                     "phase2_mean_abs_dw")) and np.isfinite(switch).any()
+    switch = (
+        pd.to_numeric(pd.Series(src.scalars("switch_step")), errors="coerce").to_numpy(np.float64)
+        if "switch_step" in src
+        else np.full(n, np.nan)
+    )
+    has_dw = (
+        all(c in src for c in ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw"))
+        and np.isfinite(switch).any()
+    )
     for start in range(0, n, chunk_rows):
         sl = slice(start, min(n, start + chunk_rows))
         r = src.lists("rewards", sl)
         b = src.lists("baseline_rewards", sl)
         if r.shape != b.shape:
-            raise ValueError(f"rewards {r.shape} and baseline_rewards {b.shape} differ: "
-                             "the baseline must be on the same seeds")
+            raise ValueError(
+                f"rewards {r.shape} and baseline_rewards {b.shape} differ: "
+                "the baseline must be on the same seeds"
+            )
         n_ep[sl] = r.shape[1]
         reward[sl], baseline[sl] = _mean(r), _mean(b)
         g_odd[sl] = _mean(r[:, 0::2]) - _mean(b[:, 0::2])
@@ -317,13 +341,25 @@ def prepare(sweep: pd.DataFrame | pa.Table, chunk_rows: int = 200_000) -> pd.Dat
 
 
 # the columns the analysis reads (everything else in SWEEP_SCHEMA is left on disk)
-SWEEP_COLUMNS = ("network_id", "source", "stratum", "variant", "switch_step", "protocol",
-                 "eta", "decay", "rewards", "baseline_rewards", "lengths",
-                 "phase1_mean_abs_dw", "phase2_mean_abs_dw", "baseline_lengths")
+SWEEP_COLUMNS = (
+    "network_id",
+    "source",
+    "stratum",
+    "variant",
+    "switch_step",
+    "protocol",
+    "eta",
+    "decay",
+    "rewards",
+    "baseline_rewards",
+    "lengths",
+    "phase1_mean_abs_dw",
+    "phase2_mean_abs_dw",
+    "baseline_lengths",
+)
 
 
-def load_sweep(path: str | Path, raw: bool = False,
-               batch_rows: int = 200_000) -> pd.DataFrame:
+def load_sweep(path: str | Path, raw: bool = False, batch_rows: int = 200_000) -> pd.DataFrame:
     """Read a sweep directory (or file) for the analysis.
 
     By default the result is the prepared frame, built through pyarrow ``batch_rows`` rows
@@ -339,17 +375,32 @@ def load_sweep(path: str | Path, raw: bool = False,
     names = dataset.schema.names
     if raw:
         return dataset.to_table(columns=[c for c in SWEEP_COLUMNS if c in names]).to_pandas()
-    cols = [c for c in ("network_id", "source", "stratum", "variant", "switch_step",
-                        "protocol", "eta", "decay", "rewards", "baseline_rewards")
-            if c in names]
+    cols = [
+        c
+        for c in (
+            "network_id",
+            "source",
+            "stratum",
+            "variant",
+            "switch_step",
+            "protocol",
+            "eta",
+            "decay",
+            "rewards",
+            "baseline_rewards",
+        )
+        if c in names
+    ]
     if "switch_step" in names:
         switch = dataset.to_table(columns=["switch_step"]).column("switch_step")
         if pc.any(pc.is_valid(switch)).as_py():
-            cols += [c for c in ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw")
-                     if c in names]
+            cols += [
+                c for c in ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw") if c in names
+            ]
     parts, offset = [], 0
-    for batch in dataset.to_batches(columns=cols, batch_size=batch_rows, batch_readahead=2,
-                                    fragment_readahead=1):
+    for batch in dataset.to_batches(
+        columns=cols, batch_size=batch_rows, batch_readahead=2, fragment_readahead=1
+    ):
         if batch.num_rows == 0:
             continue
         part = prepare(pa.Table.from_batches([batch]))
@@ -377,8 +428,9 @@ def _first_max(frame: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame
     v = frame[value].to_numpy(np.float64)
     top = grouped[value].transform("max").to_numpy(np.float64)
     cand = np.flatnonzero(v == top)  # the maxima (NaN == NaN is False)
-    order = cand[np.lexsort((frame["decay"].to_numpy()[cand], frame["eta"].to_numpy()[cand],
-                             gid[cand]))]
+    order = cand[
+        np.lexsort((frame["decay"].to_numpy()[cand], frame["eta"].to_numpy()[cand], gid[cand]))
+    ]
     g = gid[order]
     first = np.ones(len(order), dtype=bool)
     first[1:] = g[1:] != g[:-1]
@@ -411,10 +463,30 @@ def network_table(frame: pd.DataFrame) -> pd.DataFrame:
     """
     p = prepare(frame)
     best = _first_max(p, UNIT, "gain")
-    out = best[[*UNIT, "stratum", "source", "variant", "switch_step", "protocol", "baseline",
-                "eta", "decay", "gain", "reward", "row"]].rename(columns={
-        "eta": "oracle_eta", "decay": "oracle_decay", "gain": "oracle_gain",
-        "reward": "oracle_reward", "row": "oracle_row"})
+    out = best[
+        [
+            *UNIT,
+            "stratum",
+            "source",
+            "variant",
+            "switch_step",
+            "protocol",
+            "baseline",
+            "eta",
+            "decay",
+            "gain",
+            "reward",
+            "row",
+        ]
+    ].rename(
+        columns={
+            "eta": "oracle_eta",
+            "decay": "oracle_decay",
+            "gain": "oracle_gain",
+            "reward": "oracle_reward",
+            "row": "oracle_row",
+        }
+    )
     cv = _first_max(p, UNIT, "gain_odd")[[*UNIT, "eta", "decay", "gain_even"]]
     cv = cv.rename(columns={"eta": "cv_eta", "decay": "cv_decay", "gain_even": "cv_gain"})
     n_points = p.groupby(UNIT, observed=True).size().rename("n_points").reset_index()
@@ -437,10 +509,19 @@ def point_gains(frame: pd.DataFrame) -> pd.DataFrame:
     candidates."""
     p = prepare(frame)
     d = p.assign(harmed=p["gain"] < 0, improved=p["gain"] > 0)
-    t = _groups(d, [*GROUP, "eta", "decay"]).agg(
-        n_networks=("gain", "size"), mean_gain=("gain", "mean"), sd_gain=("gain", "std"),
-        mean_gain_odd=("gain_odd", "mean"), mean_gain_even=("gain_even", "mean"),
-        frac_harmed=("harmed", "mean"), frac_improved=("improved", "mean")).reset_index()
+    t = (
+        _groups(d, [*GROUP, "eta", "decay"])
+        .agg(
+            n_networks=("gain", "size"),
+            mean_gain=("gain", "mean"),
+            sd_gain=("gain", "std"),
+            mean_gain_odd=("gain_odd", "mean"),
+            mean_gain_even=("gain_even", "mean"),
+            frac_harmed=("harmed", "mean"),
+            frac_improved=("improved", "mean"),
+        )
+        .reset_index()
+    )
     t["plastic"] = t["eta"] != 0
     return _stratum_order(t, [*GROUP, "eta", "decay"])
 
@@ -451,36 +532,54 @@ def oracle_summary(frame: pd.DataFrame, networks: pd.DataFrame | None = None) ->
     eta sign fractions ``frac_oracle_eta_neg`` / ``_zero`` / ``_pos`` over all networks and
     ``frac_oracle_eta_neg_improved`` / ``_pos_improved`` over the improved networks."""
     n = _networks(frame, networks)
-    d = n.assign(improved=n["oracle_gain"] > 0, neg=n["oracle_eta"] < 0,
-                 zero=n["oracle_eta"] == 0, pos=n["oracle_eta"] > 0)
-    d = d.assign(neg_i=d["neg"].astype(np.float64).where(d["improved"]),
-                 pos_i=d["pos"].astype(np.float64).where(d["improved"]))
-    t = _groups(d).agg(
-        n_networks=("network_id", "size"), baseline_mean=("baseline", "mean"),
-        oracle_gain=("oracle_gain", "mean"), oracle_gain_sd=("oracle_gain", "std"),
-        frac_improved=("improved", "mean"), frac_oracle_eta_neg=("neg", "mean"),
-        frac_oracle_eta_zero=("zero", "mean"), frac_oracle_eta_pos=("pos", "mean"),
-        n_improved=("improved", "sum"),
-        frac_oracle_eta_neg_improved=("neg_i", "mean"),
-        frac_oracle_eta_pos_improved=("pos_i", "mean")).reset_index()
+    d = n.assign(
+        improved=n["oracle_gain"] > 0,
+        neg=n["oracle_eta"] < 0,
+        zero=n["oracle_eta"] == 0,
+        pos=n["oracle_eta"] > 0,
+    )
+    d = d.assign(
+        neg_i=d["neg"].astype(np.float64).where(d["improved"]),
+        pos_i=d["pos"].astype(np.float64).where(d["improved"]),
+    )
+    t = (
+        _groups(d)
+        .agg(
+            n_networks=("network_id", "size"),
+            baseline_mean=("baseline", "mean"),
+            oracle_gain=("oracle_gain", "mean"),
+            oracle_gain_sd=("oracle_gain", "std"),
+            frac_improved=("improved", "mean"),
+            frac_oracle_eta_neg=("neg", "mean"),
+            frac_oracle_eta_zero=("zero", "mean"),
+            frac_oracle_eta_pos=("pos", "mean"),
+            n_improved=("improved", "sum"),
+            frac_oracle_eta_neg_improved=("neg_i", "mean"),
+            frac_oracle_eta_pos_improved=("pos_i", "mean"),
+        )
+        .reset_index()
+    )
     return _stratum_order(t)
 
 
-def oracle_eta_distribution(frame: pd.DataFrame,
-                            networks: pd.DataFrame | None = None) -> pd.DataFrame:
+def oracle_eta_distribution(
+    frame: pd.DataFrame, networks: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Per (condition, stratum, eta level): ``n_networks`` whose oracle point has that
     eta, ``fraction`` of the stratum's networks, and ``n_improved`` / ``fraction_improved``
     (the same over networks with oracle gain > 0)."""
     n = _networks(frame, networks)
     n = n.assign(improved=n["oracle_gain"] > 0)
-    t = _groups(n, [*GROUP, "oracle_eta"]).agg(
-        n_networks=("network_id", "size"), n_improved=("improved", "sum")).reset_index()
+    t = (
+        _groups(n, [*GROUP, "oracle_eta"])
+        .agg(n_networks=("network_id", "size"), n_improved=("improved", "sum"))
+        .reset_index()
+    )
     t = t.rename(columns={"oracle_eta": "eta"})
     tot = _groups(t).transform("sum")
     t["fraction"] = t["n_networks"] / tot["n_networks"]
     with np.errstate(invalid="ignore", divide="ignore"):
-        t["fraction_improved"] = t["n_improved"] / tot["n_improved"].where(
-            tot["n_improved"] > 0)
+        t["fraction_improved"] = t["n_improved"] / tot["n_improved"].where(tot["n_improved"] > 0)
     return _stratum_order(t, [*GROUP, "eta"])
 
 
@@ -494,25 +593,31 @@ def regret(fixed_gain: Any, oracle_gain: Any) -> Any:
     return r if r.ndim else float(r)
 
 
-def best_fixed(frame: pd.DataFrame, networks: pd.DataFrame | None = None,
-               points: pd.DataFrame | None = None) -> pd.DataFrame:
+def best_fixed(
+    frame: pd.DataFrame, networks: pd.DataFrame | None = None, points: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Per (condition, stratum): the best fixed point ``best_fixed_eta`` /
     ``best_fixed_decay`` / ``best_fixed_plastic``, its mean gain ``best_fixed_gain``, the
     mean ``oracle_gain`` and the ``regret``."""
     pts = point_gains(frame) if points is None else points
-    best = _first_max(pts, GROUP, "mean_gain")[[*GROUP, "eta", "decay", "plastic",
-                                                "mean_gain"]]
-    best = best.rename(columns={"eta": "best_fixed_eta", "decay": "best_fixed_decay",
-                                "plastic": "best_fixed_plastic",
-                                "mean_gain": "best_fixed_gain"})
+    best = _first_max(pts, GROUP, "mean_gain")[[*GROUP, "eta", "decay", "plastic", "mean_gain"]]
+    best = best.rename(
+        columns={
+            "eta": "best_fixed_eta",
+            "decay": "best_fixed_decay",
+            "plastic": "best_fixed_plastic",
+            "mean_gain": "best_fixed_gain",
+        }
+    )
     o = _groups(_networks(frame, networks))["oracle_gain"].mean().rename("oracle_gain")
     t = best.merge(o.reset_index(), on=GROUP, how="left")
     t["regret"] = regret(t["best_fixed_gain"], t["oracle_gain"])
     return _stratum_order(t)
 
 
-def split_half(frame: pd.DataFrame, networks: pd.DataFrame | None = None,
-               points: pd.DataFrame | None = None) -> pd.DataFrame:
+def split_half(
+    frame: pd.DataFrame, networks: pd.DataFrame | None = None, points: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Split-half cross-validated oracle and fixed point per (condition, stratum).
 
     Columns: ``cv_oracle_gain``, ``cv_fixed_eta``, ``cv_fixed_decay``, ``cv_fixed_gain``,
@@ -524,8 +629,13 @@ def split_half(frame: pd.DataFrame, networks: pd.DataFrame | None = None,
     pts = point_gains(frame) if points is None else points
     cvo = _groups(n)["cv_gain"].mean().rename("cv_oracle_gain").reset_index()
     cvf = _first_max(pts, GROUP, "mean_gain_odd")[[*GROUP, "eta", "decay", "mean_gain_even"]]
-    cvf = cvf.rename(columns={"eta": "cv_fixed_eta", "decay": "cv_fixed_decay",
-                              "mean_gain_even": "cv_fixed_gain"})
+    cvf = cvf.rename(
+        columns={
+            "eta": "cv_fixed_eta",
+            "decay": "cv_fixed_decay",
+            "mean_gain_even": "cv_fixed_gain",
+        }
+    )
     ins = best_fixed(frame, n, pts)[[*GROUP, "oracle_gain", "best_fixed_gain"]]
     t = cvo.merge(cvf, on=GROUP).merge(ins, on=GROUP)
     t["cv_regret"] = regret(t["cv_fixed_gain"], t["cv_oracle_gain"])
@@ -543,8 +653,15 @@ def harm(frame: pd.DataFrame, scale: float = 500.0) -> pd.DataFrame:
     p = prepare(frame)
     d = p[p["eta"] != 0]
     d = d.assign(harmed=d["gain"] < 0, harmed_gain=d["gain"].where(d["gain"] < 0))
-    t = _groups(d).agg(n_plastic_pairs=("gain", "size"), harm_rate=("harmed", "mean"),
-                       harm_mean_gain=("harmed_gain", "mean")).reset_index()
+    t = (
+        _groups(d)
+        .agg(
+            n_plastic_pairs=("gain", "size"),
+            harm_rate=("harmed", "mean"),
+            harm_mean_gain=("harmed_gain", "mean"),
+        )
+        .reset_index()
+    )
     t["harm_mean_normalised"] = t["harm_mean_gain"] / scale
     return _stratum_order(t)
 
@@ -563,12 +680,19 @@ def _d_from_sums(na, sa, qa, nh, sh, qh):
 def _net_sums(codes: np.ndarray, x: np.ndarray, mask: np.ndarray, k: int) -> np.ndarray:
     """Per network (codes 0..k-1): count, sum and sum of squares of ``x[mask]``."""
     c, v = codes[mask], x[mask]
-    return np.stack([np.bincount(c, minlength=k).astype(np.float64),
-                     np.bincount(c, v, minlength=k), np.bincount(c, v * v, minlength=k)], axis=1)
+    return np.stack(
+        [
+            np.bincount(c, minlength=k).astype(np.float64),
+            np.bincount(c, v, minlength=k),
+            np.bincount(c, v * v, minlength=k),
+        ],
+        axis=1,
+    )
 
 
-def cohens_d(frame: pd.DataFrame, n_boot: int = 1000, seed: int = 0,
-             ci: float = 0.95) -> pd.DataFrame:
+def cohens_d(
+    frame: pd.DataFrame, n_boot: int = 1000, seed: int = 0, ci: float = 0.95
+) -> pd.DataFrame:
     """Anti-Hebbian (eta < 0) versus Hebbian (eta > 0) gains per (condition, stratum).
 
     Columns: ``n_anti`` / ``n_hebb`` (pairs), ``mean_gain_anti`` / ``mean_gain_hebb``,
@@ -586,8 +710,9 @@ def cohens_d(frame: pd.DataFrame, n_boot: int = 1000, seed: int = 0,
         x = gain - gain.mean()  # shift for precise sums of squares (d is shift-invariant)
         codes, nets = pd.factorize(g["network_id"])
         k = len(nets)
-        per_net = np.concatenate([_net_sums(codes, x, neg, k), _net_sums(codes, x, ~neg, k)],
-                                 axis=1)  # (k, 6): count, sum, sum of squares per group
+        per_net = np.concatenate(
+            [_net_sums(codes, x, neg, k), _net_sums(codes, x, ~neg, k)], axis=1
+        )  # (k, 6): count, sum, sum of squares per group
         d = float(_d_from_sums(*per_net.sum(axis=0)))
         lo = hi = np.nan
         if k >= 2 and n_boot > 0 and np.isfinite(d):
@@ -606,13 +731,34 @@ def cohens_d(frame: pd.DataFrame, n_boot: int = 1000, seed: int = 0,
         if len(a) and len(h) and np.ptp(gain) > 0:
             res = stats.mannwhitneyu(a, h, alternative="two-sided")
             u, mw_p = float(res.statistic), float(res.pvalue)
-        rows.append({**dict(zip(GROUP, key, strict=True)), "n_networks": k,
-                     "n_anti": int(neg.sum()), "n_hebb": int((~neg).sum()),
-                     "mean_gain_anti": a.mean() if len(a) else np.nan,
-                     "mean_gain_hebb": h.mean() if len(h) else np.nan,
-                     "cohens_d": d, "d_ci_low": lo, "d_ci_high": hi, "mw_u": u, "mw_p": mw_p})
-    cols = [*GROUP, "n_networks", "n_anti", "n_hebb", "mean_gain_anti", "mean_gain_hebb",
-            "cohens_d", "d_ci_low", "d_ci_high", "mw_u", "mw_p"]
+        rows.append(
+            {
+                **dict(zip(GROUP, key, strict=True)),
+                "n_networks": k,
+                "n_anti": int(neg.sum()),
+                "n_hebb": int((~neg).sum()),
+                "mean_gain_anti": a.mean() if len(a) else np.nan,
+                "mean_gain_hebb": h.mean() if len(h) else np.nan,
+                "cohens_d": d,
+                "d_ci_low": lo,
+                "d_ci_high": hi,
+                "mw_u": u,
+                "mw_p": mw_p,
+            }
+        )
+    cols = [
+        *GROUP,
+        "n_networks",
+        "n_anti",
+        "n_hebb",
+        "mean_gain_anti",
+        "mean_gain_hebb",
+        "cohens_d",
+        "d_ci_low",
+        "d_ci_high",
+        "mw_u",
+        "mw_p",
+    ]
     return _stratum_order(pd.DataFrame(rows, columns=cols))
 
 
@@ -641,8 +787,12 @@ def kruskal_table(frame: pd.DataFrame) -> pd.DataFrame:
         row = {**dict(zip(GROUP, key, strict=True)), "n_pairs": len(gain)}
         for factor in ("eta", "decay"):
             h, e2, pv, k = _kruskal(gain, g[factor].to_numpy())
-            row |= {f"kw_{factor}_H": h, f"eps2_{factor}": e2, f"kw_{factor}_p": pv,
-                    f"n_{factor}_levels": k}
+            row |= {
+                f"kw_{factor}_H": h,
+                f"eps2_{factor}": e2,
+                f"kw_{factor}_p": pv,
+                f"n_{factor}_levels": k,
+            }
         rows.append(row)
     cols = [*GROUP, "n_pairs"]
     for f in ("eta", "decay"):
@@ -650,36 +800,49 @@ def kruskal_table(frame: pd.DataFrame) -> pd.DataFrame:
     return _stratum_order(pd.DataFrame(rows, columns=cols))
 
 
-def capture(frame: pd.DataFrame, ceiling: float = 500.0,
-            networks: pd.DataFrame | None = None) -> pd.DataFrame:
+def capture(
+    frame: pd.DataFrame, ceiling: float = 500.0, networks: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Ceiling-corrected capture per (condition, stratum): ``mean_headroom`` (mean of
     ``ceiling`` - baseline) and ``capture`` = mean oracle gain / mean headroom (NaN when the
     mean headroom is <= 0)."""
     n = _networks(frame, networks)
     n = n.assign(headroom=ceiling - n["baseline"])
-    t = _groups(n).agg(mean_headroom=("headroom", "mean"),
-                       oracle_gain=("oracle_gain", "mean")).reset_index()
+    t = (
+        _groups(n)
+        .agg(mean_headroom=("headroom", "mean"), oracle_gain=("oracle_gain", "mean"))
+        .reset_index()
+    )
     t["capture"] = t["oracle_gain"] / t["mean_headroom"].where(t["mean_headroom"] > 0)
     return _stratum_order(t.drop(columns="oracle_gain"))
 
 
-def transitions(frame: pd.DataFrame, top_threshold: float = 475.0,
-                networks: pd.DataFrame | None = None) -> pd.DataFrame:
+def transitions(
+    frame: pd.DataFrame, top_threshold: float = 475.0, networks: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Per (condition, stratum): ``transition_rate``, the fraction of networks whose mean
     reward at the oracle point is >= ``top_threshold``, and ``frac_baseline_top``, the
     fraction whose frozen mean reward (sweep seeds) already is."""
     n = _networks(frame, networks)
-    n = n.assign(top=n["oracle_reward"] >= top_threshold,
-                 base_top=n["baseline"] >= top_threshold)
-    t = _groups(n).agg(transition_rate=("top", "mean"),
-                       frac_baseline_top=("base_top", "mean")).reset_index()
+    n = n.assign(top=n["oracle_reward"] >= top_threshold, base_top=n["baseline"] >= top_threshold)
+    t = (
+        _groups(n)
+        .agg(transition_rate=("top", "mean"), frac_baseline_top=("base_top", "mean"))
+        .reset_index()
+    )
     return _stratum_order(t)
 
 
-def stratum_table(frame: pd.DataFrame, ceiling: float = 500.0, top_threshold: float = 475.0,
-                  scale: float = 500.0, n_boot: int = 1000, seed: int = 0,
-                  networks: pd.DataFrame | None = None,
-                  points: pd.DataFrame | None = None) -> pd.DataFrame:
+def stratum_table(
+    frame: pd.DataFrame,
+    ceiling: float = 500.0,
+    top_threshold: float = 475.0,
+    scale: float = 500.0,
+    n_boot: int = 1000,
+    seed: int = 0,
+    networks: pd.DataFrame | None = None,
+    points: pd.DataFrame | None = None,
+) -> pd.DataFrame:
     """All per-sweep statistics, one row per (condition, stratum): the columns of
     :func:`oracle_summary`, :func:`best_fixed`, :func:`split_half`, :func:`harm`,
     :func:`cohens_d`, :func:`kruskal_table`, :func:`capture` and :func:`transitions`."""
@@ -721,8 +884,9 @@ def _wilcoxon_p(x: np.ndarray) -> float:
         return float(stats.wilcoxon(x).pvalue)
 
 
-def adaptation_premium(nonstationary: pd.DataFrame,
-                       static: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+def adaptation_premium(
+    nonstationary: pd.DataFrame, static: pd.DataFrame
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Non-stationary oracle gain minus static oracle gain, per network and per stratum.
 
     ``nonstationary`` may hold several conditions (variants / switch steps); each is
@@ -741,26 +905,43 @@ def adaptation_premium(nonstationary: pd.DataFrame,
         if a.empty:
             continue
         na, nb = network_table(a), network_table(b)
-        m = na[["condition", "variant", "switch_step", "network_id", "stratum",
-                "oracle_gain"]].merge(nb[["network_id", "oracle_gain"]], on="network_id",
-                                      suffixes=("_ns", "_static"))
+        m = na[
+            ["condition", "variant", "switch_step", "network_id", "stratum", "oracle_gain"]
+        ].merge(nb[["network_id", "oracle_gain"]], on="network_id", suffixes=("_ns", "_static"))
         nets.append(m)
-    cols = ["condition", "variant", "switch_step", "network_id", "stratum", "ns_oracle_gain",
-            "static_oracle_gain", "premium"]
+    cols = [
+        "condition",
+        "variant",
+        "switch_step",
+        "network_id",
+        "stratum",
+        "ns_oracle_gain",
+        "static_oracle_gain",
+        "premium",
+    ]
     if not nets:
         per_net = pd.DataFrame(columns=cols)
     else:
-        per_net = pd.concat(nets, ignore_index=True).rename(columns={
-            "oracle_gain_ns": "ns_oracle_gain", "oracle_gain_static": "static_oracle_gain"})
+        per_net = pd.concat(nets, ignore_index=True).rename(
+            columns={"oracle_gain_ns": "ns_oracle_gain", "oracle_gain_static": "static_oracle_gain"}
+        )
         per_net["premium"] = per_net["ns_oracle_gain"] - per_net["static_oracle_gain"]
         per_net = per_net[cols]
     keys = ["condition", "variant", "switch_step", "stratum"]
     per_net = _stratum_order(per_net, ["condition", "stratum", "network_id"])
-    t = _groups(per_net.assign(pos=per_net["premium"] > 0), keys).agg(
-        n_networks=("network_id", "size"), ns_oracle_gain=("ns_oracle_gain", "mean"),
-        static_oracle_gain=("static_oracle_gain", "mean"), premium=("premium", "mean"),
-        premium_median=("premium", "median"), frac_positive=("pos", "mean"),
-        wilcoxon_p=("premium", lambda s: _wilcoxon_p(s.to_numpy(np.float64)))).reset_index()
+    t = (
+        _groups(per_net.assign(pos=per_net["premium"] > 0), keys)
+        .agg(
+            n_networks=("network_id", "size"),
+            ns_oracle_gain=("ns_oracle_gain", "mean"),
+            static_oracle_gain=("static_oracle_gain", "mean"),
+            premium=("premium", "mean"),
+            premium_median=("premium", "median"),
+            frac_positive=("pos", "mean"),
+            wilcoxon_p=("premium", lambda s: _wilcoxon_p(s.to_numpy(np.float64))),
+        )
+        .reset_index()
+    )
     return per_net, _stratum_order(t, ["condition", "stratum"])
 
 
@@ -770,8 +951,11 @@ def weight_change_ratio(frame: pd.DataFrame) -> pd.DataFrame:
     ``mean_dw_phase2`` and ``dw_ratio`` = phase 2 / phase 1 (NaN without such episodes)."""
     p = prepare(frame)
     d = p[p["eta"] != 0]
-    t = _groups(d).agg(n_episodes=("n_phase2", "sum"), s1=("dw1_sum", "sum"),
-                       s2=("dw2_sum", "sum")).reset_index()
+    t = (
+        _groups(d)
+        .agg(n_episodes=("n_phase2", "sum"), s1=("dw1_sum", "sum"), s2=("dw2_sum", "sum"))
+        .reset_index()
+    )
     cnt = t["n_episodes"].where(t["n_episodes"] > 0)
     t["mean_dw_phase1"] = t.pop("s1") / cnt
     t["mean_dw_phase2"] = t.pop("s2") / cnt
@@ -793,30 +977,49 @@ def off_on_retention(off_on: pd.DataFrame, always: pd.DataFrame) -> pd.DataFrame
     keys = ["variant", "switch_step"]
     for (variant, switch), g in oo.groupby(keys, sort=True, dropna=False, observed=True):
         same = (al["variant"] == variant) & (
-            (al["switch_step"] == switch) | (al["switch_step"].isna() & pd.isna(switch)))
+            (al["switch_step"] == switch) | (al["switch_step"].isna() & pd.isna(switch))
+        )
         a, b = _shared(g.assign(condition="x"), al[same].assign(condition="x"))
         if a.empty:
             continue
         na, nb = network_table(a), network_table(b)
         m = na[["network_id", "stratum", "oracle_gain"]].merge(
-            nb[["network_id", "oracle_gain"]], on="network_id", suffixes=("_oo", "_al"))
+            nb[["network_id", "oracle_gain"]], on="network_id", suffixes=("_oo", "_al")
+        )
         parts.append(m.assign(variant=variant, switch_step=switch))
-    cols = ["variant", "switch_step", "stratum", "n_networks", "off_on_gain", "always_gain",
-            "retention", "frac_improved_off_on", "frac_improved_always"]
+    cols = [
+        "variant",
+        "switch_step",
+        "stratum",
+        "n_networks",
+        "off_on_gain",
+        "always_gain",
+        "retention",
+        "frac_improved_off_on",
+        "frac_improved_always",
+    ]
     if not parts:
         return pd.DataFrame(columns=cols)
     m = pd.concat(parts, ignore_index=True)
     m = m.assign(imp_oo=m["oracle_gain_oo"] > 0, imp_al=m["oracle_gain_al"] > 0)
-    t = _groups(m, [*keys, "stratum"]).agg(
-        n_networks=("network_id", "size"), off_on_gain=("oracle_gain_oo", "mean"),
-        always_gain=("oracle_gain_al", "mean"), frac_improved_off_on=("imp_oo", "mean"),
-        frac_improved_always=("imp_al", "mean")).reset_index()
+    t = (
+        _groups(m, [*keys, "stratum"])
+        .agg(
+            n_networks=("network_id", "size"),
+            off_on_gain=("oracle_gain_oo", "mean"),
+            always_gain=("oracle_gain_al", "mean"),
+            frac_improved_off_on=("imp_oo", "mean"),
+            frac_improved_always=("imp_al", "mean"),
+        )
+        .reset_index()
+    )
     t["retention"] = t["off_on_gain"] / t["always_gain"].where(t["always_gain"] > 0)
     return _stratum_order(t[cols], [*keys, "stratum"])
 
 
-def dose_response(frame: pd.DataFrame, networks: pd.DataFrame | None = None
-                  ) -> tuple[pd.DataFrame, pd.DataFrame]:
+def dose_response(
+    frame: pd.DataFrame, networks: pd.DataFrame | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Oracle gain against the switch step.
 
     Returns ``(gains, spearman)``: ``gains`` per (variant, protocol, stratum, switch_step)
@@ -829,9 +1032,15 @@ def dose_response(frame: pd.DataFrame, networks: pd.DataFrame | None = None
     n = _networks(frame, networks)
     n = n[n["switch_step"].notna()]
     keys = ["variant", "protocol", "stratum"]
-    gains = _groups(n.assign(imp=n["oracle_gain"] > 0), [*keys, "switch_step"]).agg(
-        n_networks=("network_id", "size"), oracle_gain=("oracle_gain", "mean"),
-        frac_improved=("imp", "mean")).reset_index()
+    gains = (
+        _groups(n.assign(imp=n["oracle_gain"] > 0), [*keys, "switch_step"])
+        .agg(
+            n_networks=("network_id", "size"),
+            oracle_gain=("oracle_gain", "mean"),
+            frac_improved=("imp", "mean"),
+        )
+        .reset_index()
+    )
     gains = _stratum_order(gains, [*keys, "switch_step"])
 
     def rho(x, y):
@@ -842,12 +1051,19 @@ def dose_response(frame: pd.DataFrame, networks: pd.DataFrame | None = None
 
     rows = []
     for key, g in _groups(gains, keys):
-        nets = n[(n["variant"] == key[0]) & (n["protocol"] == key[1]) &
-                 (n["stratum"] == key[2])]
+        nets = n[(n["variant"] == key[0]) & (n["protocol"] == key[1]) & (n["stratum"] == key[2])]
         r, pv = rho(g["switch_step"].to_numpy(), g["oracle_gain"].to_numpy())
         rn, pn = rho(nets["switch_step"].to_numpy(), nets["oracle_gain"].to_numpy())
-        rows.append({**dict(zip(keys, key, strict=True)), "n_switch_steps": len(g),
-                     "rho": r, "p": pv, "rho_networks": rn, "p_networks": pn})
+        rows.append(
+            {
+                **dict(zip(keys, key, strict=True)),
+                "n_switch_steps": len(g),
+                "rho": r,
+                "p": pv,
+                "rho_networks": rn,
+                "p_networks": pn,
+            }
+        )
     cols = [*keys, "n_switch_steps", "rho", "p", "rho_networks", "p_networks"]
     return gains, _stratum_order(pd.DataFrame(rows, columns=cols), keys)
 
@@ -863,20 +1079,37 @@ def competence_rates(developmental: pd.DataFrame, random: pd.DataFrame) -> pd.Da
         counts = s.value_counts()
         n = len(s)
         comp = int((s.notna() & (s != "weak")).sum())
-        rows.append({"pool": name, "n": n, "n_competent": comp,
-                     "competent_fraction": comp / n if n else np.nan,
-                     **{f"n_{k}": int(counts.get(k, 0)) for k in STRATA}})
+        rows.append(
+            {
+                "pool": name,
+                "n": n,
+                "n_competent": comp,
+                "competent_fraction": comp / n if n else np.nan,
+                **{f"n_{k}": int(counts.get(k, 0)) for k in STRATA},
+            }
+        )
     t = pd.DataFrame(rows)
     rnd = t["competent_fraction"].iloc[1]
     with np.errstate(invalid="ignore", divide="ignore"):
         t["ratio_vs_random"] = np.divide(t["competent_fraction"].to_numpy(), rnd)
-    return t[["pool", "n", "n_competent", "competent_fraction", "ratio_vs_random",
-              *[f"n_{k}" for k in STRATA]]]
+    return t[
+        [
+            "pool",
+            "n",
+            "n_competent",
+            "competent_fraction",
+            "ratio_vs_random",
+            *[f"n_{k}" for k in STRATA],
+        ]
+    ]
 
 
-def unsolved_fraction(sweep: pd.DataFrame, max_steps: int = 500,
-                      prepared: pd.DataFrame | None = None,
-                      networks: pd.DataFrame | None = None) -> pd.DataFrame:
+def unsolved_fraction(
+    sweep: pd.DataFrame,
+    max_steps: int = 500,
+    prepared: pd.DataFrame | None = None,
+    networks: pd.DataFrame | None = None,
+) -> pd.DataFrame:
     """Fraction of episodes not yet solved at each step t = 0..max_steps, per
     (condition, stratum), for the baseline episodes and the oracle points' episodes.
 
@@ -886,10 +1119,12 @@ def unsolved_fraction(sweep: pd.DataFrame, max_steps: int = 500,
     ``n_networks``.
     """
     if "lengths" not in sweep.columns or "baseline_lengths" not in sweep.columns:
-        raise ValueError("unsolved_fraction needs the raw sweep's lengths and "
-                         "baseline_lengths")
-    n = network_table(prepare(sweep) if prepared is None else prepared) \
-        if networks is None else networks
+        raise ValueError("unsolved_fraction needs the raw sweep's lengths and baseline_lengths")
+    n = (
+        network_table(prepare(sweep) if prepared is None else prepared)
+        if networks is None
+        else networks
+    )
     t = np.arange(max_steps + 1)
 
     def curve(lengths: np.ndarray) -> tuple[np.ndarray, int]:
@@ -904,11 +1139,28 @@ def unsolved_fraction(sweep: pd.DataFrame, max_steps: int = 500,
         rows = g["oracle_row"].to_numpy()
         u_or, n_ep = curve(_matrix(sweep["lengths"].iloc[rows]).ravel())
         u_b, _ = curve(_matrix(sweep["baseline_lengths"].iloc[rows]).ravel())
-        parts.append(pd.DataFrame({"condition": key[0], "stratum": key[1], "t": t,
-                                   "unsolved_baseline": u_b, "unsolved_oracle": u_or,
-                                   "n_episodes": n_ep, "n_networks": len(g)}))
-    cols = ["condition", "stratum", "t", "unsolved_baseline", "unsolved_oracle",
-            "n_episodes", "n_networks"]
+        parts.append(
+            pd.DataFrame(
+                {
+                    "condition": key[0],
+                    "stratum": key[1],
+                    "t": t,
+                    "unsolved_baseline": u_b,
+                    "unsolved_oracle": u_or,
+                    "n_episodes": n_ep,
+                    "n_networks": len(g),
+                }
+            )
+        )
+    cols = [
+        "condition",
+        "stratum",
+        "t",
+        "unsolved_baseline",
+        "unsolved_oracle",
+        "n_episodes",
+        "n_networks",
+    ]
     if not parts:
         return pd.DataFrame(columns=cols)
     return _stratum_order(pd.concat(parts, ignore_index=True), [*GROUP, "t"])
@@ -917,11 +1169,27 @@ def unsolved_fraction(sweep: pd.DataFrame, max_steps: int = 500,
 # --------------------------------------------------------------------------- the driver
 
 ROLES = ("static", "nonstationary", "off_on", "always", "dose_response", "unsolved")
-HEADLINE = ("n_networks", "oracle_gain", "frac_improved", "best_fixed_gain", "regret",
-            "cv_oracle_gain", "cv_fixed_gain", "cv_regret", "cv_advantage_share",
-            "harm_rate", "harm_mean_normalised", "cohens_d", "mw_p", "eps2_eta",
-            "eps2_decay", "capture", "transition_rate", "frac_oracle_eta_neg",
-            "frac_oracle_eta_pos")
+HEADLINE = (
+    "n_networks",
+    "oracle_gain",
+    "frac_improved",
+    "best_fixed_gain",
+    "regret",
+    "cv_oracle_gain",
+    "cv_fixed_gain",
+    "cv_regret",
+    "cv_advantage_share",
+    "harm_rate",
+    "harm_mean_normalised",
+    "cohens_d",
+    "mw_p",
+    "eps2_eta",
+    "eps2_decay",
+    "capture",
+    "transition_rate",
+    "frac_oracle_eta_neg",
+    "frac_oracle_eta_pos",
+)
 
 
 def _names(value: str | Iterable[str] | None) -> list[str]:
@@ -969,46 +1237,80 @@ def markdown_table(table: pd.DataFrame, columns: Mapping[str, tuple[str, str]]) 
     format one of ``g`` (general), ``%`` (fraction as percent), ``+`` (signed, 1 decimal),
     ``d`` / ``3`` (signed, 2 / 3 decimals), ``p`` (p-value). NaN cells print ``---``."""
     cols = [c for c in columns if c in table.columns]
-    lines = ["| " + " | ".join(columns[c][0] for c in cols) + " |",
-             "|" + "|".join("---" for _ in cols) + "|"]
+    lines = [
+        "| " + " | ".join(columns[c][0] for c in cols) + " |",
+        "|" + "|".join("---" for _ in cols) + "|",
+    ]
     for rec in table[cols].itertuples(index=False):
-        lines.append("| " + " | ".join(_fmt(v, columns[c][1])
-                                       for c, v in zip(cols, rec, strict=True)) + " |")
+        lines.append(
+            "| " + " | ".join(_fmt(v, columns[c][1]) for c, v in zip(cols, rec, strict=True)) + " |"
+        )
     return "\n".join(lines)
 
 
 STRATUM_COLUMNS = {
-    "condition": ("Condition", "g"), "stratum": ("Stratum", "g"), "n_networks": ("N", "g"),
-    "baseline_mean": ("Baseline", "g"), "oracle_gain": ("Oracle Δr", "+"),
-    "frac_improved": ("% Impr.", "%"), "best_fixed_eta": ("Best η", "g"),
-    "best_fixed_decay": ("Best λ", "g"), "best_fixed_gain": ("Fixed Δr", "+"),
-    "regret": ("Regret", "%")}
+    "condition": ("Condition", "g"),
+    "stratum": ("Stratum", "g"),
+    "n_networks": ("N", "g"),
+    "baseline_mean": ("Baseline", "g"),
+    "oracle_gain": ("Oracle Δr", "+"),
+    "frac_improved": ("% Impr.", "%"),
+    "best_fixed_eta": ("Best η", "g"),
+    "best_fixed_decay": ("Best λ", "g"),
+    "best_fixed_gain": ("Fixed Δr", "+"),
+    "regret": ("Regret", "%"),
+}
 CV_COLUMNS = {
-    "condition": ("Condition", "g"), "stratum": ("Stratum", "g"),
-    "cv_oracle_gain": ("CV oracle Δr", "+"), "cv_fixed_eta": ("CV fixed η", "g"),
-    "cv_fixed_decay": ("CV fixed λ", "g"), "cv_fixed_gain": ("CV fixed Δr", "+"),
-    "cv_regret": ("CV regret", "%"), "cv_advantage_share": ("Advantage kept", "%")}
+    "condition": ("Condition", "g"),
+    "stratum": ("Stratum", "g"),
+    "cv_oracle_gain": ("CV oracle Δr", "+"),
+    "cv_fixed_eta": ("CV fixed η", "g"),
+    "cv_fixed_decay": ("CV fixed λ", "g"),
+    "cv_fixed_gain": ("CV fixed Δr", "+"),
+    "cv_regret": ("CV regret", "%"),
+    "cv_advantage_share": ("Advantage kept", "%"),
+}
 HARM_COLUMNS = {
-    "condition": ("Condition", "g"), "stratum": ("Stratum", "g"),
-    "n_plastic_pairs": ("Plastic pairs", "g"), "harm_rate": ("Harm rate", "%"),
-    "harm_mean_gain": ("Mean harm Δr", "+"), "harm_mean_normalised": ("Normalised", "3"),
-    "capture": ("Capture", "%"), "transition_rate": ("Reach top", "%"),
-    "frac_baseline_top": ("Top at baseline", "%")}
+    "condition": ("Condition", "g"),
+    "stratum": ("Stratum", "g"),
+    "n_plastic_pairs": ("Plastic pairs", "g"),
+    "harm_rate": ("Harm rate", "%"),
+    "harm_mean_gain": ("Mean harm Δr", "+"),
+    "harm_mean_normalised": ("Normalised", "3"),
+    "capture": ("Capture", "%"),
+    "transition_rate": ("Reach top", "%"),
+    "frac_baseline_top": ("Top at baseline", "%"),
+}
 D_COLUMNS = {
-    "condition": ("Condition", "g"), "stratum": ("Stratum", "g"), "cohens_d": ("d", "d"),
-    "d_ci_low": ("CI low", "d"), "d_ci_high": ("CI high", "d"), "mw_p": ("MW p", "p"),
-    "eps2_eta": ("ε² η", "%"), "kw_eta_p": ("p η", "p"), "eps2_decay": ("ε² λ", "%"),
-    "kw_decay_p": ("p λ", "p")}
+    "condition": ("Condition", "g"),
+    "stratum": ("Stratum", "g"),
+    "cohens_d": ("d", "d"),
+    "d_ci_low": ("CI low", "d"),
+    "d_ci_high": ("CI high", "d"),
+    "mw_p": ("MW p", "p"),
+    "eps2_eta": ("ε² η", "%"),
+    "kw_eta_p": ("p η", "p"),
+    "eps2_decay": ("ε² λ", "%"),
+    "kw_decay_p": ("p λ", "p"),
+}
 ETA_COLUMNS = {
-    "condition": ("Condition", "g"), "stratum": ("Stratum", "g"),
-    "frac_oracle_eta_neg": ("Oracle η<0", "%"), "frac_oracle_eta_zero": ("η=0", "%"),
-    "frac_oracle_eta_pos": ("η>0", "%"), "n_improved": ("Improved", "g"),
+    "condition": ("Condition", "g"),
+    "stratum": ("Stratum", "g"),
+    "frac_oracle_eta_neg": ("Oracle η<0", "%"),
+    "frac_oracle_eta_zero": ("η=0", "%"),
+    "frac_oracle_eta_pos": ("η>0", "%"),
+    "n_improved": ("Improved", "g"),
     "frac_oracle_eta_neg_improved": ("η<0 (impr.)", "%"),
-    "frac_oracle_eta_pos_improved": ("η>0 (impr.)", "%")}
+    "frac_oracle_eta_pos_improved": ("η>0 (impr.)", "%"),
+}
 
 
-def _resolve_roles(roles: Mapping[str, Any] | None, sweeps: Mapping[str, Any],
-                   prepared: Mapping[str, pd.DataFrame], ceiling: float) -> dict[str, list]:
+def _resolve_roles(
+    roles: Mapping[str, Any] | None,
+    sweeps: Mapping[str, Any],
+    prepared: Mapping[str, pd.DataFrame],
+    ceiling: float,
+) -> dict[str, list]:
     roles = dict(roles or {})
     unknown = set(roles) - set(ROLES)
     if unknown:
@@ -1020,12 +1322,18 @@ def _resolve_roles(roles: Mapping[str, Any] | None, sweeps: Mapping[str, Any],
             raise ValueError(f"role {role!r} names unknown sweep(s) {bad}")
     if "dose_response" not in roles:
         out["dose_response"] = [
-            name for name, p in prepared.items()
-            if (p.groupby(["variant", "protocol"], observed=True)["switch_step"]
-                .nunique() > 1).any()]
+            name
+            for name, p in prepared.items()
+            if (
+                p.groupby(["variant", "protocol"], observed=True)["switch_step"].nunique() > 1
+            ).any()
+        ]
     if "unsolved" not in roles and ceiling <= 0:
-        out["unsolved"] = [n for n, f in sweeps.items()
-                           if "lengths" in f.columns and "baseline_lengths" in f.columns]
+        out["unsolved"] = [
+            n
+            for n, f in sweeps.items()
+            if "lengths" in f.columns and "baseline_lengths" in f.columns
+        ]
     if len(out["static"]) > 1:
         raise ValueError("role 'static' takes one sweep")
     return out
@@ -1038,16 +1346,25 @@ def _split_pools(pools: Mapping[str, pd.DataFrame]) -> tuple[pd.DataFrame, pd.Da
         (pool,) = pools.values()
         src = pool["source"].astype(object)
         return pool[src != "random"], pool[src == "random"]
-    raise ValueError("pools: give {'developmental': df, 'random': df} or one frame whose "
-                     "'source' column tells them apart")
+    raise ValueError(
+        "pools: give {'developmental': df, 'random': df} or one frame whose "
+        "'source' column tells them apart"
+    )
 
 
-def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
-            pools: Mapping[str, pd.DataFrame] | None = None,
-            roles: Mapping[str, str | Iterable[str]] | None = None,
-            ceiling: float = 500.0, top_threshold: float = 475.0, scale: float = 500.0,
-            max_steps: int = 500, n_boot: int = 1000, seed: int = 0,
-            figures: bool = True) -> dict[str, float]:
+def analyze(
+    sweeps: Mapping[str, pd.DataFrame],
+    out_dir: str | Path,
+    pools: Mapping[str, pd.DataFrame] | None = None,
+    roles: Mapping[str, str | Iterable[str]] | None = None,
+    ceiling: float = 500.0,
+    top_threshold: float = 475.0,
+    scale: float = 500.0,
+    max_steps: int = 500,
+    n_boot: int = 1000,
+    seed: int = 0,
+    figures: bool = True,
+) -> dict[str, float]:
     """Compute every statistic, write ``tables/*.csv``, ``report.md`` and ``figures/*.png``
     under ``out_dir``, and return the headline metrics as a flat {name: float} dict.
 
@@ -1109,8 +1426,9 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
             metrics[name] = v
 
     def keep(table_name, sweep, table):
-        collected.setdefault(table_name, []).append(table.assign(sweep=sweep)[
-            ["sweep", *table.columns]] if sweep is not None else table)
+        collected.setdefault(table_name, []).append(
+            table.assign(sweep=sweep)[["sweep", *table.columns]] if sweep is not None else table
+        )
 
     def link(path):
         fig_paths.append(path)
@@ -1134,34 +1452,63 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
             cond = rec["condition"] if len(conds) > 1 else None
             for col in HEADLINE:
                 put(_key(name, cond, rec["stratum"], col), rec.get(col))
-        report += [f"## Sweep `{name}`", "",
-                   f"{nets['network_id'].nunique():,} networks, {len(p):,} rows, "
-                   f"{pts[['eta', 'decay']].drop_duplicates().shape[0]} grid points, "
-                   f"conditions: {', '.join(conds)}.", "",
-                   "### Oracle, best fixed point and regret", "",
-                   markdown_table(shown, STRATUM_COLUMNS), "",
-                   "### Split-half cross-validation (choose on odd episodes, score on even)",
-                   "", markdown_table(st, CV_COLUMNS), "",
-                   "### Harm, ceiling-corrected capture and stratum transitions", "",
-                   markdown_table(st, HARM_COLUMNS), "",
-                   "### Anti-Hebbian vs Hebbian (Cohen's d) and Kruskal-Wallis ε²", "",
-                   markdown_table(st, D_COLUMNS), "",
-                   "### Oracle η sign", "", markdown_table(st, ETA_COLUMNS), ""]
+        report += [
+            f"## Sweep `{name}`",
+            "",
+            f"{nets['network_id'].nunique():,} networks, {len(p):,} rows, "
+            f"{pts[['eta', 'decay']].drop_duplicates().shape[0]} grid points, "
+            f"conditions: {', '.join(conds)}.",
+            "",
+            "### Oracle, best fixed point and regret",
+            "",
+            markdown_table(shown, STRATUM_COLUMNS),
+            "",
+            "### Split-half cross-validation (choose on odd episodes, score on even)",
+            "",
+            markdown_table(st, CV_COLUMNS),
+            "",
+            "### Harm, ceiling-corrected capture and stratum transitions",
+            "",
+            markdown_table(st, HARM_COLUMNS),
+            "",
+            "### Anti-Hebbian vs Hebbian (Cohen's d) and Kruskal-Wallis ε²",
+            "",
+            markdown_table(st, D_COLUMNS),
+            "",
+            "### Oracle η sign",
+            "",
+            markdown_table(st, ETA_COLUMNS),
+            "",
+        ]
         if figures:
             for cond in conds:
                 tag = _slug(name, cond if len(conds) > 1 else None)
                 sub_pts = pts[pts["condition"] == cond]
                 sub_st = st[st["condition"] == cond]
                 for stratum in sub_pts["stratum"].astype(str).unique():
-                    path = F.heatmap_figure(sub_pts, stratum,
-                                            fig_dir / f"heatmap_{tag}_{stratum}.png",
-                                            title=f"{name} {cond}: {stratum} mean Δr")
+                    path = F.heatmap_figure(
+                        sub_pts,
+                        stratum,
+                        fig_dir / f"heatmap_{tag}_{stratum}.png",
+                        title=f"{name} {cond}: {stratum} mean Δr",
+                    )
                     report.append(link(path))
-                report.append(link(F.cohens_d_figure(
-                    sub_st, fig_dir / f"cohens_d_{tag}.png", title=f"{name} {cond}")))
-                report.append(link(F.oracle_eta_figure(
-                    dist[dist["condition"] == cond], fig_dir / f"oracle_eta_{tag}.png",
-                    title=f"{name} {cond}")))
+                report.append(
+                    link(
+                        F.cohens_d_figure(
+                            sub_st, fig_dir / f"cohens_d_{tag}.png", title=f"{name} {cond}"
+                        )
+                    )
+                )
+                report.append(
+                    link(
+                        F.oracle_eta_figure(
+                            dist[dist["condition"] == cond],
+                            fig_dir / f"oracle_eta_{tag}.png",
+                            title=f"{name} {cond}",
+                        )
+                    )
+                )
             report.append("")
 
     # ---- cross-sweep statistics
@@ -1173,19 +1520,31 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
         keep("adaptation_premium_networks", None, per_net)
         for rec in prem.to_dict("records"):
             put(_key("premium", rec["condition"], rec["stratum"], "premium"), rec["premium"])
-            put(_key("premium", rec["condition"], rec["stratum"], "wilcoxon_p"),
-                rec["wilcoxon_p"])
-        report += ["## Adaptation premium (non-stationary minus static oracle gain)", "",
-                   markdown_table(prem, {
-                       "condition": ("Condition", "g"), "stratum": ("Stratum", "g"),
-                       "n_networks": ("N", "g"), "ns_oracle_gain": ("NS oracle Δr", "+"),
-                       "static_oracle_gain": ("Static oracle Δr", "+"),
-                       "premium": ("Premium", "+"), "premium_median": ("Median", "+"),
-                       "frac_positive": ("% positive", "%"),
-                       "wilcoxon_p": ("Wilcoxon p", "p")}), ""]
+            put(_key("premium", rec["condition"], rec["stratum"], "wilcoxon_p"), rec["wilcoxon_p"])
+        report += [
+            "## Adaptation premium (non-stationary minus static oracle gain)",
+            "",
+            markdown_table(
+                prem,
+                {
+                    "condition": ("Condition", "g"),
+                    "stratum": ("Stratum", "g"),
+                    "n_networks": ("N", "g"),
+                    "ns_oracle_gain": ("NS oracle Δr", "+"),
+                    "static_oracle_gain": ("Static oracle Δr", "+"),
+                    "premium": ("Premium", "+"),
+                    "premium_median": ("Median", "+"),
+                    "frac_positive": ("% positive", "%"),
+                    "wilcoxon_p": ("Wilcoxon p", "p"),
+                },
+            ),
+            "",
+        ]
         if figures and not prem.empty:
-            report += [link(F.adaptation_premium_figure(
-                prem, fig_dir / "adaptation_premium.png")), ""]
+            report += [
+                link(F.adaptation_premium_figure(prem, fig_dir / "adaptation_premium.png")),
+                "",
+            ]
     if role["nonstationary"]:
         dw = []
         for n in role["nonstationary"]:
@@ -1195,12 +1554,23 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
                 put(_key("dw_ratio", n, rec["condition"], rec["stratum"]), rec["dw_ratio"])
         dw = pd.concat(dw, ignore_index=True)
         keep("weight_change", None, dw)
-        report += ["## Weight change after the switch (phase 2 / phase 1 mean |Δw|)", "",
-                   markdown_table(dw, {
-                       "sweep": ("Sweep", "g"), "condition": ("Condition", "g"),
-                       "stratum": ("Stratum", "g"), "n_episodes": ("Episodes", "g"),
-                       "mean_dw_phase1": ("Phase 1", "g"), "mean_dw_phase2": ("Phase 2", "g"),
-                       "dw_ratio": ("Ratio", "g")}), ""]
+        report += [
+            "## Weight change after the switch (phase 2 / phase 1 mean |Δw|)",
+            "",
+            markdown_table(
+                dw,
+                {
+                    "sweep": ("Sweep", "g"),
+                    "condition": ("Condition", "g"),
+                    "stratum": ("Stratum", "g"),
+                    "n_episodes": ("Episodes", "g"),
+                    "mean_dw_phase1": ("Phase 1", "g"),
+                    "mean_dw_phase2": ("Phase 2", "g"),
+                    "dw_ratio": ("Ratio", "g"),
+                },
+            ),
+            "",
+        ]
     if role["off_on"] and role["always"]:
         oo = pd.concat([prepared[n] for n in role["off_on"]], ignore_index=True)
         al = pd.concat([prepared[n] for n in role["always"]], ignore_index=True)
@@ -1209,14 +1579,29 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
         for rec in ret.to_dict("records"):
             tag = condition_label(rec["variant"], rec["switch_step"], None)
             put(_key("retention", tag, rec["stratum"], "retention"), rec["retention"])
-            put(_key("retention", tag, rec["stratum"], "frac_improved_off_on"),
-                rec["frac_improved_off_on"])
-        report += ["## OFF→ON retention", "", markdown_table(ret, {
-            "variant": ("Variant", "g"), "switch_step": ("Switch", "g"),
-            "stratum": ("Stratum", "g"), "n_networks": ("N", "g"),
-            "off_on_gain": ("OFF→ON Δr", "+"), "always_gain": ("Always-on Δr", "+"),
-            "retention": ("Retention", "%"), "frac_improved_off_on": ("% impr. OFF→ON", "%"),
-            "frac_improved_always": ("% impr. always", "%")}), ""]
+            put(
+                _key("retention", tag, rec["stratum"], "frac_improved_off_on"),
+                rec["frac_improved_off_on"],
+            )
+        report += [
+            "## OFF→ON retention",
+            "",
+            markdown_table(
+                ret,
+                {
+                    "variant": ("Variant", "g"),
+                    "switch_step": ("Switch", "g"),
+                    "stratum": ("Stratum", "g"),
+                    "n_networks": ("N", "g"),
+                    "off_on_gain": ("OFF→ON Δr", "+"),
+                    "always_gain": ("Always-on Δr", "+"),
+                    "retention": ("Retention", "%"),
+                    "frac_improved_off_on": ("% impr. OFF→ON", "%"),
+                    "frac_improved_always": ("% impr. always", "%"),
+                },
+            ),
+            "",
+        ]
     for n in role["dose_response"]:
         gains, rho = dose_response(prepared[n])
         keep("dose_response", n, gains)
@@ -1225,28 +1610,66 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
             proto = "off_on" if rec["protocol"] == "off_on" else None
             put(_key("dose", n, rec["variant"], proto, rec["stratum"], "rho"), rec["rho"])
             put(_key("dose", n, rec["variant"], proto, rec["stratum"], "p"), rec["p"])
-        report += [f"## Dose-response `{n}` (oracle Δr by switch step)", "",
-                   markdown_table(gains, {
-                       "variant": ("Variant", "g"), "protocol": ("Protocol", "g"),
-                       "stratum": ("Stratum", "g"), "switch_step": ("Switch", "g"),
-                       "n_networks": ("N", "g"), "oracle_gain": ("Oracle Δr", "+"),
-                       "frac_improved": ("% Impr.", "%")}), "",
-                   markdown_table(rho, {
-                       "variant": ("Variant", "g"), "protocol": ("Protocol", "g"),
-                       "stratum": ("Stratum", "g"), "n_switch_steps": ("Switch steps", "g"),
-                       "rho": ("Spearman ρ", "d"), "p": ("p", "p"),
-                       "rho_networks": ("ρ (networks)", "d"), "p_networks": ("p", "p")}), ""]
+        report += [
+            f"## Dose-response `{n}` (oracle Δr by switch step)",
+            "",
+            markdown_table(
+                gains,
+                {
+                    "variant": ("Variant", "g"),
+                    "protocol": ("Protocol", "g"),
+                    "stratum": ("Stratum", "g"),
+                    "switch_step": ("Switch", "g"),
+                    "n_networks": ("N", "g"),
+                    "oracle_gain": ("Oracle Δr", "+"),
+                    "frac_improved": ("% Impr.", "%"),
+                },
+            ),
+            "",
+            markdown_table(
+                rho,
+                {
+                    "variant": ("Variant", "g"),
+                    "protocol": ("Protocol", "g"),
+                    "stratum": ("Stratum", "g"),
+                    "n_switch_steps": ("Switch steps", "g"),
+                    "rho": ("Spearman ρ", "d"),
+                    "p": ("p", "p"),
+                    "rho_networks": ("ρ (networks)", "d"),
+                    "p_networks": ("p", "p"),
+                },
+            ),
+            "",
+        ]
         if figures and not gains.empty:
-            report += [link(F.dose_response_figure(
-                gains, fig_dir / f"dose_response_{_slug(n)}.png", title=n)), ""]
+            report += [
+                link(
+                    F.dose_response_figure(
+                        gains, fig_dir / f"dose_response_{_slug(n)}.png", title=n
+                    )
+                ),
+                "",
+            ]
     for n in role["unsolved"]:
         curves = unsolved_fraction(sweeps[n], max_steps, prepared[n])
         keep("unsolved", n, curves)
         at = curves[curves["t"].isin([max_steps * k // 5 for k in range(1, 6)])]
-        report += [f"## Unsolved fraction `{n}`", "", markdown_table(at, {
-            "condition": ("Condition", "g"), "stratum": ("Stratum", "g"), "t": ("Step", "g"),
-            "unsolved_baseline": ("Baseline", "%"), "unsolved_oracle": ("Oracle", "%"),
-            "n_episodes": ("Episodes", "g")}), ""]
+        report += [
+            f"## Unsolved fraction `{n}`",
+            "",
+            markdown_table(
+                at,
+                {
+                    "condition": ("Condition", "g"),
+                    "stratum": ("Stratum", "g"),
+                    "t": ("Step", "g"),
+                    "unsolved_baseline": ("Baseline", "%"),
+                    "unsolved_oracle": ("Oracle", "%"),
+                    "n_episodes": ("Episodes", "g"),
+                },
+            ),
+            "",
+        ]
         if figures and not curves.empty:
             p = prepared[n]
             for cond in curves["condition"].astype(str).unique():
@@ -1254,7 +1677,9 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
                 path = F.unsolved_figure(
                     curves[curves["condition"] == cond],
                     fig_dir / f"unsolved_{_slug(n, cond)}.png",
-                    switch_step=float(sw[0]) if len(sw) == 1 else None, title=f"{n} {cond}")
+                    switch_step=float(sw[0]) if len(sw) == 1 else None,
+                    title=f"{n} {cond}",
+                )
                 report.append(link(path))
             report.append("")
     if pools:
@@ -1264,16 +1689,24 @@ def analyze(sweeps: Mapping[str, pd.DataFrame], out_dir: str | Path,
         put("competence.developmental", comp["competent_fraction"].iloc[0])
         put("competence.random", comp["competent_fraction"].iloc[1])
         put("competence.ratio", comp["ratio_vs_random"].iloc[0])
-        report += ["## Competence of developmental vs random networks", "",
-                   markdown_table(comp, {
-                       "pool": ("Pool", "g"), "n": ("N", "g"),
-                       "n_competent": ("Competent", "g"),
-                       "competent_fraction": ("Fraction", "%"),
-                       "ratio_vs_random": ("Ratio vs random", "g"),
-                       **{f"n_{k}": (k, "g") for k in STRATA}}), ""]
+        report += [
+            "## Competence of developmental vs random networks",
+            "",
+            markdown_table(
+                comp,
+                {
+                    "pool": ("Pool", "g"),
+                    "n": ("N", "g"),
+                    "n_competent": ("Competent", "g"),
+                    "competent_fraction": ("Fraction", "%"),
+                    "ratio_vs_random": ("Ratio vs random", "g"),
+                    **{f"n_{k}": (k, "g") for k in STRATA},
+                },
+            ),
+            "",
+        ]
 
     for table_name, parts in collected.items():
-        pd.concat(parts, ignore_index=True).to_csv(tables_dir / f"{table_name}.csv",
-                                                   index=False)
+        pd.concat(parts, ignore_index=True).to_csv(tables_dir / f"{table_name}.csv", index=False)
     (out / "report.md").write_text("\n".join(report) + "\n")
     return metrics

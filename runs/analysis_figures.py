@@ -16,8 +16,13 @@ from matplotlib.colors import Normalize  # noqa: E402
 
 from ..envs.tasks import STRATA  # noqa: E402
 
-LABELS = {"weak": "Weak", "low_mid": "Low-mid", "high_mid": "High-mid",
-          "near_perfect": "Near-perf.", "perfect": "Perfect"}
+LABELS = {
+    "weak": "Weak",
+    "low_mid": "Low-mid",
+    "high_mid": "High-mid",
+    "near_perfect": "Near-perf.",
+    "perfect": "Perfect",
+}
 
 
 def _present(values) -> list[str]:
@@ -50,8 +55,13 @@ def _level(v: float) -> str:
     return "0" if v == 0 else f"{v:g}"
 
 
-def heatmap_figure(points: pd.DataFrame, stratum: str, path: str | Path,
-                   value: str = "mean_gain", title: str | None = None) -> Path:
+def heatmap_figure(
+    points: pd.DataFrame,
+    stratum: str,
+    path: str | Path,
+    value: str = "mean_gain",
+    title: str | None = None,
+) -> Path:
     """Mean delta-r over the (eta x lambda) grid of one stratum: eta rows (ascending, top
     to bottom), lambda columns, a diverging map centred at 0, every cell annotated.
     ``points``: :func:`analysis.point_gains` rows (one condition)."""
@@ -63,15 +73,21 @@ def heatmap_figure(points: pd.DataFrame, stratum: str, path: str | Path,
     lim = lim if lim > 0 else 1.0
     n_eta, n_dec = z.shape
     fig, ax = plt.subplots(figsize=(1.1 * n_dec + 2.2, 0.32 * n_eta + 1.6))
-    im = ax.imshow(np.ma.masked_invalid(z), cmap="RdBu", norm=Normalize(-lim, lim),
-                   aspect="auto")
+    im = ax.imshow(np.ma.masked_invalid(z), cmap="RdBu", norm=Normalize(-lim, lim), aspect="auto")
     size = 8 if n_eta <= 16 else 6
     fmt = "+.1f" if lim >= 1 else "+.2f" if lim >= 0.01 else "+.1e"
     for i in range(n_eta):
         for j in range(n_dec):
             if np.isfinite(z[i, j]):
-                ax.text(j, i, format(z[i, j], fmt), ha="center", va="center", fontsize=size,
-                        color="white" if abs(z[i, j]) > 0.6 * lim else "black")
+                ax.text(
+                    j,
+                    i,
+                    format(z[i, j], fmt),
+                    ha="center",
+                    va="center",
+                    fontsize=size,
+                    color="white" if abs(z[i, j]) > 0.6 * lim else "black",
+                )
     ax.set_xticks(range(n_dec), [_level(v) for v in grid.columns], rotation=45)
     ax.set_yticks(range(n_eta), [_level(v) for v in grid.index], fontsize=size)
     ax.set_xlabel("decay λ")
@@ -95,8 +111,9 @@ def cohens_d_figure(table: pd.DataFrame, path: str | Path, title: str | None = N
     colours = ["tab:blue" if v > 0 else "tab:pink" for v in np.nan_to_num(d)]
     ax.barh(y, np.nan_to_num(d), color=colours)
     err = np.array([np.where(np.isfinite(lo), d - lo, 0), np.where(np.isfinite(hi), hi - d, 0)])
-    ax.errorbar(np.nan_to_num(d), y, xerr=np.nan_to_num(np.abs(err)), fmt="none",
-                ecolor="black", capsize=3)
+    ax.errorbar(
+        np.nan_to_num(d), y, xerr=np.nan_to_num(np.abs(err)), fmt="none", ecolor="black", capsize=3
+    )
     ps = t["mw_p"].to_numpy(np.float64) if "mw_p" in t else np.full(len(strata), np.nan)
     for yi, v, lo_i, hi_i, p in zip(y, d, lo, hi, ps, strict=True):
         if not np.isfinite(v):
@@ -104,8 +121,14 @@ def cohens_d_figure(table: pd.DataFrame, path: str | Path, title: str | None = N
             continue
         end = hi_i if v >= 0 else lo_i
         x = end if np.isfinite(end) else v
-        ax.text(x, yi, f" {v:+.2f} {stars(p)} ", va="center", fontsize=8,
-                ha="left" if v >= 0 else "right")
+        ax.text(
+            x,
+            yi,
+            f" {v:+.2f} {stars(p)} ",
+            va="center",
+            fontsize=8,
+            ha="left" if v >= 0 else "right",
+        )
     ax.axvline(0, color="black", lw=0.8)
     ax.set_yticks(y, [_label(s) for s in strata])
     ax.set_xlabel("Cohen's d (positive = anti-Hebbian better)")
@@ -113,8 +136,9 @@ def cohens_d_figure(table: pd.DataFrame, path: str | Path, title: str | None = N
     return _save(fig, path)
 
 
-def adaptation_premium_figure(table: pd.DataFrame, path: str | Path,
-                              group: str = "condition", title: str | None = None) -> Path:
+def adaptation_premium_figure(
+    table: pd.DataFrame, path: str | Path, group: str = "condition", title: str | None = None
+) -> Path:
     """Grouped bars of the mean adaptation premium by stratum, one bar per ``group``
     value (variant / condition), with Wilcoxon stars. ``table``: the per-stratum frame of
     :func:`analysis.adaptation_premium`."""
@@ -131,8 +155,14 @@ def adaptation_premium_figure(table: pd.DataFrame, path: str | Path,
         ax.bar(xs, np.nan_to_num(v), width, label=g)
         for xi, vi, p in zip(xs, v, t["wilcoxon_p"].to_numpy(np.float64), strict=True):
             if np.isfinite(vi):
-                ax.text(xi, vi, f"{vi:+.1f}\n{stars(p)}", ha="center",
-                        va="bottom" if vi >= 0 else "top", fontsize=7)
+                ax.text(
+                    xi,
+                    vi,
+                    f"{vi:+.1f}\n{stars(p)}",
+                    ha="center",
+                    va="bottom" if vi >= 0 else "top",
+                    fontsize=7,
+                )
     ax.axhline(0, color="black", lw=0.8)
     ax.set_xticks(x, [_label(s) for s in strata])
     ax.set_ylabel("adaptation premium (reward)")
@@ -142,21 +172,37 @@ def adaptation_premium_figure(table: pd.DataFrame, path: str | Path,
     return _save(fig, path)
 
 
-def unsolved_figure(curves: pd.DataFrame, path: str | Path, switch_step: float | None = None,
-                    title: str | None = None) -> Path:
+def unsolved_figure(
+    curves: pd.DataFrame,
+    path: str | Path,
+    switch_step: float | None = None,
+    title: str | None = None,
+) -> Path:
     """Fraction of episodes unsolved over time per stratum: solid = per-network oracle
     plasticity, dashed = frozen baseline, a vertical line at ``switch_step``. ``curves``:
     :func:`analysis.unsolved_fraction` rows of one condition."""
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for s in _present(curves["stratum"]):
         c = curves[curves["stratum"].astype(str) == s].sort_values("t")
-        (line,) = ax.plot(c["t"], c["unsolved_oracle"], "-", drawstyle="steps-post",
-                          label=f"{_label(s)} plasticity")
-        ax.plot(c["t"], c["unsolved_baseline"], "--", color=line.get_color(),
-                drawstyle="steps-post", label=f"{_label(s)} no plasticity")
+        (line,) = ax.plot(
+            c["t"],
+            c["unsolved_oracle"],
+            "-",
+            drawstyle="steps-post",
+            label=f"{_label(s)} plasticity",
+        )
+        ax.plot(
+            c["t"],
+            c["unsolved_baseline"],
+            "--",
+            color=line.get_color(),
+            drawstyle="steps-post",
+            label=f"{_label(s)} no plasticity",
+        )
     if switch_step is not None and np.isfinite(switch_step):
-        ax.axvline(switch_step, color="black", ls="--", lw=1,
-                   label=f"switch (step {switch_step:g})")
+        ax.axvline(
+            switch_step, color="black", ls="--", lw=1, label=f"switch (step {switch_step:g})"
+        )
     ax.set_xlabel("timestep")
     ax.set_ylabel("fraction of episodes unsolved")
     ax.set_ylim(0, 1.02)
@@ -165,8 +211,9 @@ def unsolved_figure(curves: pd.DataFrame, path: str | Path, switch_step: float |
     return _save(fig, path)
 
 
-def oracle_eta_figure(distribution: pd.DataFrame, path: str | Path,
-                      title: str | None = None) -> Path:
+def oracle_eta_figure(
+    distribution: pd.DataFrame, path: str | Path, title: str | None = None
+) -> Path:
     """Oracle-eta distribution per stratum: left, the share of networks whose oracle eta is
     < 0 / = 0 / > 0 (stacked); right, the share at each eta level. ``distribution``:
     :func:`analysis.oracle_eta_distribution` rows of one condition."""
@@ -174,17 +221,18 @@ def oracle_eta_figure(distribution: pd.DataFrame, path: str | Path,
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     x = np.arange(len(strata))
     bottom = np.zeros(len(strata))
-    for name, mask, colour in (("η < 0", lambda e: e < 0, "tab:blue"),
-                               ("η = 0", lambda e: e == 0, "tab:gray"),
-                               ("η > 0", lambda e: e > 0, "tab:pink")):
+    for name, mask, colour in (
+        ("η < 0", lambda e: e < 0, "tab:blue"),
+        ("η = 0", lambda e: e == 0, "tab:gray"),
+        ("η > 0", lambda e: e > 0, "tab:pink"),
+    ):
         d = distribution[mask(distribution["eta"])]
         frac = d.groupby(d["stratum"].astype(str))["fraction"].sum().reindex(strata)
         v = frac.fillna(0).to_numpy()
         a1.bar(x, v, bottom=bottom, color=colour, label=name)
         for xi, b, vi in zip(x, bottom, v, strict=True):
             if vi > 0.04:
-                a1.text(xi, b + vi / 2, f"{100 * vi:.0f}%", ha="center", va="center",
-                        fontsize=8)
+                a1.text(xi, b + vi / 2, f"{100 * vi:.0f}%", ha="center", va="center", fontsize=8)
         bottom += v
     a1.set_xticks(x, [_label(s) for s in strata])
     a1.set_ylabel("fraction of networks")
@@ -195,8 +243,7 @@ def oracle_eta_figure(distribution: pd.DataFrame, path: str | Path,
         d = distribution[distribution["stratum"].astype(str) == s]
         f = d.groupby("eta")["fraction"].sum().reindex(levels).fillna(0)
         a2.plot(np.arange(len(levels)), f.to_numpy(), "o-", label=_label(s))
-    a2.set_xticks(np.arange(len(levels)), [_level(v) for v in levels], rotation=60,
-                  fontsize=7)
+    a2.set_xticks(np.arange(len(levels)), [_level(v) for v in levels], rotation=60, fontsize=7)
     a2.set_xlabel("oracle η")
     a2.set_ylabel("fraction of networks")
     a2.set_title("oracle η level")
@@ -205,8 +252,7 @@ def oracle_eta_figure(distribution: pd.DataFrame, path: str | Path,
     return _save(fig, path)
 
 
-def dose_response_figure(gains: pd.DataFrame, path: str | Path,
-                         title: str | None = None) -> Path:
+def dose_response_figure(gains: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
     """Mean oracle gain against the switch step, one line per (variant, protocol, stratum).
     ``gains``: the first frame of :func:`analysis.dose_response`."""
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -215,8 +261,9 @@ def dose_response_figure(gains: pd.DataFrame, path: str | Path,
         g = gains[(gains["variant"] == variant) & (gains["protocol"] == protocol)]
         for s in _present(g["stratum"]):
             c = g[g["stratum"].astype(str) == s].sort_values("switch_step")
-            ax.plot(c["switch_step"], c["oracle_gain"], "o-",
-                    label=f"{variant} {protocol} {_label(s)}")
+            ax.plot(
+                c["switch_step"], c["oracle_gain"], "o-", label=f"{variant} {protocol} {_label(s)}"
+            )
     ax.axhline(0, color="black", lw=0.8)
     ax.set_xlabel("switch step")
     ax.set_ylabel("mean oracle Δr")

@@ -29,13 +29,20 @@ def sweep_dir(name_or_path: str) -> Path:
     named = Path("outputs") / "sweeps" / name_or_path
     if (named / "_manifest.json").is_file():
         return named
-    raise UsageError(f"no sweep {name_or_path!r} (neither a sweep directory nor "
-                     f"outputs/sweeps/{name_or_path})")
+    raise UsageError(
+        f"no sweep {name_or_path!r} (neither a sweep directory nor outputs/sweeps/{name_or_path})"
+    )
 
 
-def analyze_sweeps(dirs: dict[str, Path], out: Path, uri: str, experiment: str,
-                   task: str | None = None, roles: dict | None = None,
-                   pools: dict[str, Path] | None = None) -> dict[str, float]:
+def analyze_sweeps(
+    dirs: dict[str, Path],
+    out: Path,
+    uri: str,
+    experiment: str,
+    task: str | None = None,
+    roles: dict | None = None,
+    pools: dict[str, Path] | None = None,
+) -> dict[str, float]:
     manifests = {name: read_manifest(d) for name, d in dirs.items()}
     tasks = {m["settings"]["task"] for m in manifests.values()}
     if len(tasks) != 1:
@@ -44,25 +51,39 @@ def analyze_sweeps(dirs: dict[str, Path], out: Path, uri: str, experiment: str,
     ceiling, top = TASK_SCALE.get(task, (500.0, 475.0))
     frames = {name: load_sweep(d, raw=ceiling <= 0) for name, d in dirs.items()}
     pool_frames = {role: read_parts(p) for role, p in (pools or {}).items()}
-    metrics = analyze(frames, out, pools=pool_frames or None, roles=roles or None,
-                      ceiling=ceiling, top_threshold=top)
+    metrics = analyze(
+        frames,
+        out,
+        pools=pool_frames or None,
+        roles=roles or None,
+        ceiling=ceiling,
+        top_threshold=top,
+    )
     client = tracking.client_for(uri)
     exp_id = tracking.experiment_id(client, experiment)
     key = "analysis/" + "+".join(f"{n}:{manifests[n]['fingerprint'][:8]}" for n in sorted(dirs))
-    run = tracking.open_run(client, exp_id, key, "analysis " + " + ".join(sorted(dirs)),
-                            tags={"analysis": "true"})
-    tracking.log_params(client, run.info.run_id, {
-        "sweeps": {n: str(d) for n, d in dirs.items()}, "roles": roles or {},
-        "pools": {k: str(v) for k, v in (pools or {}).items()}, "task": task})
+    run = tracking.open_run(
+        client, exp_id, key, "analysis " + " + ".join(sorted(dirs)), tags={"analysis": "true"}
+    )
+    tracking.log_params(
+        client,
+        run.info.run_id,
+        {
+            "sweeps": {n: str(d) for n, d in dirs.items()},
+            "roles": roles or {},
+            "pools": {k: str(v) for k, v in (pools or {}).items()},
+            "task": task,
+        },
+    )
     tracking.log_step_metrics(client, run.info.run_id, 0, metrics, int(time.time() * 1000))
     artifacts = [p for p in out.rglob("*") if p.is_file()]
     for path in artifacts:
         sub = path.parent.relative_to(out)
-        client.log_artifact(run.info.run_id, str(path),
-                            None if str(sub) == "." else str(sub))
+        client.log_artifact(run.info.run_id, str(path), None if str(sub) == "." else str(sub))
     tracking.mark_done(client, run.info.run_id)
-    print(f"analysis of {', '.join(sorted(dirs))}: {len(metrics)} metrics; "
-          f"report {out / 'report.md'}")
+    print(
+        f"analysis of {', '.join(sorted(dirs))}: {len(metrics)} metrics; report {out / 'report.md'}"
+    )
     return metrics
 
 
@@ -74,12 +95,12 @@ def analyze_command(cfg: DictConfig) -> int:
     for role, value in roles.items():
         for name in value if isinstance(value, list) else [value]:
             if name not in dirs:
-                raise UsageError(f"roles.{role} names {name!r}, which is not among the "
-                                 f"sweeps {sorted(dirs)}")
+                raise UsageError(
+                    f"roles.{role} names {name!r}, which is not among the sweeps {sorted(dirs)}"
+                )
     out = Path(cfg.out) if cfg.out else Path("outputs") / "analysis" / "+".join(sorted(dirs))
     try:
-        analyze_sweeps(dirs, out, cfg.tracking_uri, cfg.mlflow_experiment, roles=roles,
-                       pools=pools)
+        analyze_sweeps(dirs, out, cfg.tracking_uri, cfg.mlflow_experiment, roles=roles, pools=pools)
     except (ValueError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
     return 0

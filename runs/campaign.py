@@ -80,18 +80,26 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
         if cfg.executor.kind not in EXECUTORS:
             raise ValueError(f"unknown executor {cfg.executor.kind!r}; use {', '.join(EXECUTORS)}")
         overrides = OmegaConf.to_container(cfg.plasticity) or {}
-        fitness = FitnessTask(task.name, tuple(int(s) for s in cfg.task.episode_seeds),
-                              cfg.task.variant, cfg.task.switch_step, cfg.task.rule)
+        fitness = FitnessTask(
+            task.name,
+            tuple(int(s) for s in cfg.task.episode_seeds),
+            cfg.task.variant,
+            cfg.task.switch_step,
+            cfg.task.rule,
+        )
         fitness.episodes()  # unknown variant / rule / bad seeds fail here
-        shape = GenomeShape(int(cfg.task.size_x), int(cfg.task.size_y),
-                            int(cfg.task.growth_steps), int(cfg.task.morphogens))
+        shape = GenomeShape(
+            int(cfg.task.size_x),
+            int(cfg.task.size_y),
+            int(cfg.task.growth_steps),
+            int(cfg.task.morphogens),
+        )
         ga = GASettings(**OmegaConf.to_container(cfg.ga))
         ops = Operators(**OmegaConf.to_container(cfg.operators))
         specs = []
         for name in conditions:
             condition = make_condition(name, task.name, **overrides.get(name, {}))
-            specs += [RunSpec(cfg.name, condition, seed, fitness, shape, ga, ops)
-                      for seed in seeds]
+            specs += [RunSpec(cfg.name, condition, seed, fitness, shape, ga, ops) for seed in seeds]
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None
     if len({s.key for s in specs}) != len(specs):
@@ -105,12 +113,24 @@ def write_artifacts(spec: RunSpec, result, directory: Path) -> list[Path]:
 
     directory.mkdir(parents=True, exist_ok=True)
     best = directory / "best_genome.json"
-    best.write_text(json.dumps(result.best.to_dict() | {
-        "fitness": result.best.fitness.values[0], **result.best.result}, indent=2) + "\n")
+    best.write_text(
+        json.dumps(
+            result.best.to_dict()
+            | {"fitness": result.best.fitness.values[0], **result.best.result},
+            indent=2,
+        )
+        + "\n"
+    )
     population = directory / "final_population.json"
-    population.write_text(json.dumps(
-        [ind.to_dict() | {"fitness": ind.fitness.values[0], **ind.result}
-         for ind in result.population]) + "\n")
+    population.write_text(
+        json.dumps(
+            [
+                ind.to_dict() | {"fitness": ind.fitness.values[0], **ind.result}
+                for ind in result.population
+            ]
+        )
+        + "\n"
+    )
     table = directory / "generations.csv"
     with table.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(result.history[0]))
@@ -121,14 +141,20 @@ def write_artifacts(spec: RunSpec, result, directory: Path) -> list[Path]:
     return [best, population, table, figure]
 
 
-def run_one(spec: RunSpec, executor, client, exp_id: str, out: Path,
-            progress: CampaignProgress) -> None:
+def run_one(
+    spec: RunSpec, executor, client, exp_id: str, out: Path, progress: CampaignProgress
+) -> None:
     run = tracking.find_run(client, exp_id, spec.key)
     if tracking.is_done(run):
         progress.skip(spec.name)
         return
-    run = tracking.open_run(client, exp_id, spec.key, spec.name,
-                            tags={"condition": spec.condition.name, "seed": str(spec.seed)})
+    run = tracking.open_run(
+        client,
+        exp_id,
+        spec.key,
+        spec.name,
+        tags={"condition": spec.condition.name, "seed": str(spec.seed)},
+    )
     run_id = run.info.run_id
     tracking.log_params(client, run_id, spec.params())
     logged = tracking.logged_steps(client, run_id, "best_fitness")
@@ -145,12 +171,14 @@ def run_one(spec: RunSpec, executor, client, exp_id: str, out: Path,
             logged.add(step)
         progress.generation(stats)
 
-    result = run_ga(toolbox, spec.ga, spec.seed, evaluate_many, directory / "checkpoint.json",
-                    on_generation)
+    result = run_ga(
+        toolbox, spec.ga, spec.seed, evaluate_many, directory / "checkpoint.json", on_generation
+    )
     for stats in result.history:  # generations finished before a kill, not yet logged
         if stats["generation"] not in logged:
-            tracking.log_step_metrics(client, run_id, stats["generation"], stats,
-                                      int(time.time() * 1000))
+            tracking.log_step_metrics(
+                client, run_id, stats["generation"], stats, int(time.time() * 1000)
+            )
     tracking.log_files(client, run_id, write_artifacts(spec, result, directory / "artifacts"))
     tracking.mark_done(client, run_id)
     progress.end_run(result.history[-1])
@@ -171,7 +199,8 @@ def campaign_command(cfg: DictConfig) -> int:
     if cfg.compare:
         from .compare import compare_campaign
 
-        report = compare_campaign(cfg.tracking_uri, cfg.name, Path(cfg.out) / "compare",
-                                  level=cfg.compare_level)
+        report = compare_campaign(
+            cfg.tracking_uri, cfg.name, Path(cfg.out) / "compare", level=cfg.compare_level
+        )
         print(f"compare report: {report}")
     return 0

@@ -36,20 +36,26 @@ def load_campaign(uri: str, experiment: str) -> tuple[pd.DataFrame, dict[str, di
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
         raise UsageError(f"no MLflow experiment {experiment!r} at {uri}")
-    runs = client.search_runs([exp.experiment_id], filter_string="tags.condition != ''",
-                              max_results=10_000)
+    runs = client.search_runs(
+        [exp.experiment_id], filter_string="tags.condition != ''", max_results=10_000
+    )
     rows, curves = [], {}
     for run in runs:
         if not tracking.is_done(run):
             continue
         key = run.data.tags[tracking.KEY_TAG]
-        row = {"key": key, "condition": run.data.tags["condition"],
-               "seed": int(run.data.tags["seed"]), "run_id": run.info.run_id}
+        row = {
+            "key": key,
+            "condition": run.data.tags["condition"],
+            "seed": int(run.data.tags["seed"]),
+            "run_id": run.info.run_id,
+        }
         row |= {m: run.data.metrics.get(m, np.nan) for m in FINAL}
         curves[key] = {}
         for metric in CURVES:
-            history = sorted(client.get_metric_history(run.info.run_id, metric),
-                             key=lambda m: m.step)
+            history = sorted(
+                client.get_metric_history(run.info.run_id, metric), key=lambda m: m.step
+            )
             curves[key][metric] = np.array([m.value for m in history])
         row["generations"] = len(curves[key]["best_fitness"]) - 1
         rows.append(row)
@@ -84,9 +90,17 @@ def mann_whitney(table: pd.DataFrame, column: str) -> list[dict]:
         else:
             res = stats.mannwhitneyu(x, y, alternative="two-sided")
             u, p = float(res.statistic), float(res.pvalue)
-        out.append({"metric": column, "a": a, "b": b, "U": u, "p": p,
-                    "median_a": float(np.median(x)) if x.size else np.nan,
-                    "median_b": float(np.median(y)) if y.size else np.nan})
+        out.append(
+            {
+                "metric": column,
+                "a": a,
+                "b": b,
+                "U": u,
+                "p": p,
+                "median_a": float(np.median(x)) if x.size else np.nan,
+                "median_b": float(np.median(y)) if y.size else np.nan,
+            }
+        )
     return out
 
 
@@ -95,8 +109,13 @@ def sign_test(etas: np.ndarray) -> dict:
     negative = int((etas < 0).sum())
     nonzero = int((etas != 0).sum())
     p = float(stats.binomtest(negative, nonzero, 0.5).pvalue) if nonzero else 1.0
-    return {"runs": int(etas.size), "negative": negative, "positive": nonzero - negative,
-            "median_eta": float(np.median(etas)) if etas.size else np.nan, "p": p}
+    return {
+        "runs": int(etas.size),
+        "negative": negative,
+        "positive": nonzero - negative,
+        "median_eta": float(np.median(etas)) if etas.size else np.nan,
+        "p": p,
+    }
 
 
 def _markdown_table(df: pd.DataFrame) -> str:
@@ -113,30 +132,44 @@ def _markdown_table(df: pd.DataFrame) -> str:
 def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) -> Path:
     table, curves = load_campaign(uri, experiment)
     out.mkdir(parents=True, exist_ok=True)
-    table["generations_to_level"] = [generations_to_reach(curves[k]["best_fitness"], level)
-                                     for k in table["key"]]
+    table["generations_to_level"] = [
+        generations_to_reach(curves[k]["best_fitness"], level) for k in table["key"]
+    ]
     conditions = sorted(table["condition"].unique())
     by_condition = {c: table.loc[table.condition == c, "key"].tolist() for c in conditions}
 
-    summary = table.groupby("condition").agg(
-        runs=("seed", "size"),
-        final_fitness_median=("best_fitness", "median"),
-        final_fitness_q25=("best_fitness", lambda s: s.quantile(0.25)),
-        final_fitness_q75=("best_fitness", lambda s: s.quantile(0.75)),
-        generations_to_level_median=("generations_to_level", "median"),
-        reached_level=("generations_to_level", lambda s: int(s.notna().sum())),
-        neurons_median=("best_neurons", "median"),
-        edges_median=("best_edges", "median"),
-    ).reset_index()
-    tests = pd.DataFrame([t for col in ("best_fitness", "generations_to_level", "best_neurons",
-                                        "best_edges") for t in mann_whitney(table, col)])
+    summary = (
+        table.groupby("condition")
+        .agg(
+            runs=("seed", "size"),
+            final_fitness_median=("best_fitness", "median"),
+            final_fitness_q25=("best_fitness", lambda s: s.quantile(0.25)),
+            final_fitness_q75=("best_fitness", lambda s: s.quantile(0.75)),
+            generations_to_level_median=("generations_to_level", "median"),
+            reached_level=("generations_to_level", lambda s: int(s.notna().sum())),
+            neurons_median=("best_neurons", "median"),
+            edges_median=("best_edges", "median"),
+        )
+        .reset_index()
+    )
+    tests = pd.DataFrame(
+        [
+            t
+            for col in ("best_fitness", "generations_to_level", "best_neurons", "best_edges")
+            for t in mann_whitney(table, col)
+        ]
+    )
     evolved = table[table.condition == "C"]
     eta_test = sign_test(evolved["best_eta"].to_numpy()) if not evolved.empty else None
 
     figures = []
     fig, ax = plt.subplots(figsize=(7, 4))
-    band_plot(ax, {c: _stack(curves, by_condition[c], "best_fitness") for c in conditions},
-              "best fitness", f"{experiment}: convergence (median, IQR over seeds)")
+    band_plot(
+        ax,
+        {c: _stack(curves, by_condition[c], "best_fitness") for c in conditions},
+        "best fitness",
+        f"{experiment}: convergence (median, IQR over seeds)",
+    )
     ax.axhline(level, color="grey", ls=":", lw=0.8)
     fig.tight_layout()
     figures.append(out / "convergence.png")
@@ -146,8 +179,10 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
     if not evolved.empty:
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         keys = by_condition["C"]
-        for ax, metric, title in ((axes[0], "best_eta", "best individual's eta"),
-                                  (axes[1], "mean_eta", "population mean eta")):
+        for ax, metric, title in (
+            (axes[0], "best_eta", "best individual's eta"),
+            (axes[1], "mean_eta", "population mean eta"),
+        ):
             band_plot(ax, {"C": _stack(curves, keys, metric)}, "eta", title)
             ax.axhline(0.0, color="red", ls="--", lw=0.8)
         fig.tight_layout()
@@ -157,8 +192,10 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     for ax, col in zip(axes, ("best_fitness", "best_neurons", "best_edges"), strict=True):
-        ax.boxplot([table.loc[table.condition == c, col].dropna() for c in conditions],
-                   tick_labels=conditions)
+        ax.boxplot(
+            [table.loc[table.condition == c, col].dropna() for c in conditions],
+            tick_labels=conditions,
+        )
         ax.set_title(f"final {col.replace('_', ' ')}")
     fig.tight_layout()
     figures.append(out / "final_distributions.png")
@@ -191,13 +228,19 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
 
     client = tracking.client_for(uri)
     exp_id = tracking.experiment_id(client, experiment)
-    run = tracking.open_run(client, exp_id, f"{experiment}/compare", "compare",
-                            tags={"report": "compare"})
-    tracking.log_files(client, run.info.run_id,
-                       [report, out / "runs.csv", out / "tests.csv", *figures], "compare")
+    run = tracking.open_run(
+        client, exp_id, f"{experiment}/compare", "compare", tags={"report": "compare"}
+    )
+    tracking.log_files(
+        client, run.info.run_id, [report, out / "runs.csv", out / "tests.csv", *figures], "compare"
+    )
     if eta_test:
-        tracking.log_step_metrics(client, run.info.run_id, 0, {
-            "eta_sign_test_p": eta_test["p"], "eta_negative_runs": eta_test["negative"]})
+        tracking.log_step_metrics(
+            client,
+            run.info.run_id,
+            0,
+            {"eta_sign_test_p": eta_test["p"], "eta_negative_runs": eta_test["negative"]},
+        )
     tracking.mark_done(client, run.info.run_id)
     return report
 

@@ -19,7 +19,14 @@ from ..development import GenomeError, grow_network
 from ..envs.tasks import task_spec
 from ..evaluation.evaluator import Episodes, Points, evaluate
 from .errors import UsageError
-from .records import InputError, atomic_output, error_record, genome_of, read_records, write_jsonl_line
+from .records import (
+    InputError,
+    atomic_output,
+    error_record,
+    genome_of,
+    read_records,
+    write_jsonl_line,
+)
 
 
 def _as_list(value: Any) -> list:
@@ -33,16 +40,18 @@ def command_settings(cfg: DictConfig) -> tuple[Episodes, Points]:
     try:
         task_spec(cfg.task)
         variant = None if cfg.variant in (None, "none") else cfg.variant
-        episodes = Episodes(cfg.task, tuple(_as_list(cfg.seeds)), variant, cfg.switch_step,
-                            cfg.rule)
+        episodes = Episodes(
+            cfg.task, tuple(_as_list(cfg.seeds)), variant, cfg.switch_step, cfg.rule
+        )
         points = Points.grid(_as_list(cfg.eta), _as_list(cfg.decay), cfg.protocol)
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None
     return episodes, points
 
 
-def line_settings(record: dict, episodes: Episodes, points: Points,
-                  protocol: str) -> tuple[Episodes, Points]:
+def line_settings(
+    record: dict, episodes: Episodes, points: Points, protocol: str
+) -> tuple[Episodes, Points]:
     """Settings a record carries replace the command's: its eta/decay grid, its seeds, its
     physics switch."""
     seeds = record.get("seeds", record.get("pool_eval_seeds"))
@@ -51,8 +60,9 @@ def line_settings(record: dict, episodes: Episodes, points: Points,
         variant, step = episodes.variant, episodes.switch_step
         if isinstance(switch, dict):
             variant, step = switch.get("variant"), switch.get("switch_step")
-        episodes = Episodes(episodes.task, tuple(seeds or episodes.seeds), variant, step,
-                            episodes.rule)
+        episodes = Episodes(
+            episodes.task, tuple(seeds or episodes.seeds), variant, step, episodes.rule
+        )
     if "eta" in record or "decay" in record:
         etas = _as_list(record.get("eta", 0.0))
         decays = _as_list(record.get("decay", 0.0))
@@ -99,8 +109,7 @@ def evaluate_command(cfg: DictConfig) -> int:
         for index, (line, record) in enumerate(progress):
             try:
                 net = grow_network(genome_of(record), spec.obs_dim, spec.n_actions)
-                line_episodes, line_points = line_settings(record, episodes, points,
-                                                           cfg.protocol)
+                line_episodes, line_points = line_settings(record, episodes, points, cfg.protocol)
                 ev = evaluate(net, line_episodes, line_points)
             except (GenomeError, ValueError, TypeError) as exc:
                 failures += 1
@@ -109,7 +118,10 @@ def evaluate_command(cfg: DictConfig) -> int:
             for row in result_rows(index, line, line_points, ev, cfg.task):
                 write_jsonl_line(out, row)
     if failures:
-        print(f"evaluate: {failures} of {len(records)} input line(s) failed; "
-              f"see their error lines in {cfg.out}", file=sys.stderr)
+        print(
+            f"evaluate: {failures} of {len(records)} input line(s) failed; "
+            f"see their error lines in {cfg.out}",
+            file=sys.stderr,
+        )
         return 1
     return 0

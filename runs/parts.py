@@ -41,11 +41,14 @@ class PartWriter:
             if existing.get("fingerprint") != self.key:
                 raise ValueError(
                     f"{self.directory} holds a different dataset (its _manifest.json has other "
-                    "settings); choose another out= or move it away")
+                    "settings); choose another out= or move it away"
+                )
             return self
         self.directory.mkdir(parents=True, exist_ok=True)
-        _atomic_write_text(manifest, json.dumps(
-            {"fingerprint": self.key, "settings": self.settings}, indent=2, default=str))
+        _atomic_write_text(
+            manifest,
+            json.dumps({"fingerprint": self.key, "settings": self.settings}, indent=2, default=str),
+        )
         return self
 
     def path(self, index: int) -> Path:
@@ -85,8 +88,9 @@ def read_parts(directory: str | Path, columns: list[str] | None = None):
     parts = sorted(Path(directory).glob("part-*.parquet"))
     if not parts:
         return pd.DataFrame(columns=columns)
-    return pd.concat([pq.read_table(p, columns=columns).to_pandas() for p in parts],
-                     ignore_index=True)
+    return pd.concat(
+        [pq.read_table(p, columns=columns).to_pandas() for p in parts], ignore_index=True
+    )
 
 
 def _atomic_write_text(path: Path, text: str) -> None:

@@ -30,10 +30,11 @@ from .errors import UsageError
 from .parts import PartWriter, read_manifest, read_parts
 from .schema import POOL_SCHEMA
 
-
 # The published pools: network i is the genome of seed start + i on this grid.
-PUBLISHED = {"cartpole": {"start_seed": 3_000_000, "size": 10},
-             "acrobot": {"start_seed": 5_000_000, "size": 20}}
+PUBLISHED = {
+    "cartpole": {"start_seed": 3_000_000, "size": 10},
+    "acrobot": {"start_seed": 5_000_000, "size": 20},
+}
 
 
 @dataclass(frozen=True)
@@ -63,9 +64,18 @@ def baseline(net: Network, task: str, seeds: list[int]) -> np.ndarray:
     return evaluate(net, Episodes(task, tuple(seeds)), Points.one()).rewards[0]
 
 
-def pool_row(network_id: int, seed: int, net: Network, task: str, seeds: list[int], *,
-             genome: str | None = None, edges: str | None = None, source: str = "morphonas",
-             source_network: int | None = None) -> dict[str, Any]:
+def pool_row(
+    network_id: int,
+    seed: int,
+    net: Network,
+    task: str,
+    seeds: list[int],
+    *,
+    genome: str | None = None,
+    edges: str | None = None,
+    source: str = "morphonas",
+    source_network: int | None = None,
+) -> dict[str, Any]:
     rewards = baseline(net, task, seeds)
     mean = float(rewards.mean())
     return {
@@ -84,18 +94,26 @@ def genome_chunk(spec: PoolSpec, first: int, stop: int) -> list[dict[str, Any]]:
     rows = []
     for network_id in range(first, stop):
         seed = spec.start_seed + network_id
-        genome = random_genome(seed, spec.size_x, spec.size_y, spec.growth_steps,
-                               spec.morphogens)
+        genome = random_genome(seed, spec.size_x, spec.size_y, spec.growth_steps, spec.morphogens)
         net = grow_network(genome, task.obs_dim, task.n_actions)
         if net.n_neurons < spec.min_neurons or net.n_edges < spec.min_edges:
             continue
-        rows.append(pool_row(network_id, seed, net, spec.task,
-                             list(range(seed, seed + spec.episodes)), genome=genome.to_json()))
+        rows.append(
+            pool_row(
+                network_id,
+                seed,
+                net,
+                spec.task,
+                list(range(seed, seed + spec.episodes)),
+                genome=genome.to_json(),
+            )
+        )
     return rows
 
 
-def control_chunk(task: str, per_network: int, control_seed: int,
-                  sources: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def control_chunk(
+    task: str, per_network: int, control_seed: int, sources: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
     """``per_network`` random digraphs matched in N and E to each source network."""
     spec = task_spec(task)
     rows = []
@@ -103,14 +121,28 @@ def control_chunk(task: str, per_network: int, control_seed: int,
         for k in range(per_network):
             index = int(src["network_id"]) * per_network + k
             seed = control_seed + index
-            conn = random_connections(int(src["n_neurons"]), int(src["n_edges"]),
-                                      np.random.default_rng(seed))
+            conn = random_connections(
+                int(src["n_neurons"]), int(src["n_edges"]), np.random.default_rng(seed)
+            )
             net = controller_network(conn, spec.obs_dim, spec.n_actions)
-            edges = json.dumps([[int(s), int(t), float(w)] for s, t, w in
-                                zip(conn.source, conn.target, conn.weight, strict=True)])
-            rows.append(pool_row(index, seed, net, task, list(src["baseline_seeds"]),
-                                 edges=edges, source="random",
-                                 source_network=int(src["network_id"])))
+            edges = json.dumps(
+                [
+                    [int(s), int(t), float(w)]
+                    for s, t, w in zip(conn.source, conn.target, conn.weight, strict=True)
+                ]
+            )
+            rows.append(
+                pool_row(
+                    index,
+                    seed,
+                    net,
+                    task,
+                    list(src["baseline_seeds"]),
+                    edges=edges,
+                    source="random",
+                    source_network=int(src["network_id"]),
+                )
+            )
     return rows
 
 
@@ -126,10 +158,21 @@ def import_chunk(task: str, records: list[dict[str, Any]]) -> list[dict[str, Any
         genome = Genome.from_dict(record)
         net = grow_network(genome, spec.obs_dim, spec.n_actions)
         seed = int(record.get("seed", -1))
-        seeds = record.get("pool_eval_seeds") or record.get("seeds") or (
-            list(range(seed, seed + 20)) if seed >= 0 else list(range(42, 62)))
-        rows.append(pool_row(int(record.get("network_id", index)), seed, net, task,
-                             [int(s) for s in seeds], genome=genome.to_json()))
+        seeds = (
+            record.get("pool_eval_seeds")
+            or record.get("seeds")
+            or (list(range(seed, seed + 20)) if seed >= 0 else list(range(42, 62)))
+        )
+        rows.append(
+            pool_row(
+                int(record.get("network_id", index)),
+                seed,
+                net,
+                task,
+                [int(s) for s in seeds],
+                genome=genome.to_json(),
+            )
+        )
     return rows
 
 
@@ -139,20 +182,26 @@ def network_of(row: dict[str, Any], task: str) -> Network:
 
     spec = task_spec(task)
     if row.get("genome"):
-        return grow_network(Genome.from_dict(json.loads(row["genome"])), spec.obs_dim,
-                            spec.n_actions)
+        return grow_network(
+            Genome.from_dict(json.loads(row["genome"])), spec.obs_dim, spec.n_actions
+        )
     edges = json.loads(row["edges"])
     ids = list(range(1, int(row["n_neurons"]) + 1))
-    return Network.from_record({"neuron_ids": ids, "edges": edges}, spec.obs_dim,
-                               spec.n_actions)
+    return Network.from_record({"neuron_ids": ids, "edges": edges}, spec.obs_dim, spec.n_actions)
 
 
 def _run_chunks(writer: PartWriter, jobs: list, executor, desc: str) -> int:
     """Run the jobs whose parts are missing, a window at a time, writing parts in order."""
     todo = [(i, job) for i, job in enumerate(jobs) if not writer.done(i)]
     window = max(2 * getattr(executor, "workers", 1), 2)
-    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="part",
-               disable=None, file=sys.stderr)
+    bar = tqdm(
+        total=len(jobs),
+        initial=len(jobs) - len(todo),
+        desc=desc,
+        unit="part",
+        disable=None,
+        file=sys.stderr,
+    )
     for start in range(0, len(todo), window):
         batch = todo[start : start + window]
         results = executor.map(_call, [job for _, job in batch])
@@ -182,12 +231,24 @@ def pool_command(cfg: DictConfig) -> int:
             start = published["start_seed"] if cfg.start_seed is None else int(cfg.start_seed)
             size_x = published["size"] if cfg.size_x is None else int(cfg.size_x)
             size_y = published["size"] if cfg.size_y is None else int(cfg.size_y)
-            spec = PoolSpec(task, start, int(cfg.n_seeds), size_x, size_y, int(cfg.growth_steps),
-                            int(cfg.morphogens), int(cfg.min_neurons), int(cfg.min_edges),
-                            int(cfg.episodes), int(cfg.chunk))
+            spec = PoolSpec(
+                task,
+                start,
+                int(cfg.n_seeds),
+                size_x,
+                size_y,
+                int(cfg.growth_steps),
+                int(cfg.morphogens),
+                int(cfg.min_neurons),
+                int(cfg.min_edges),
+                int(cfg.episodes),
+                int(cfg.chunk),
+            )
             writer = PartWriter(out, POOL_SCHEMA, {"kind": "pool", **asdict(spec)})
-            jobs = [(genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds)))
-                    for first in range(0, spec.n_seeds, spec.chunk)]
+            jobs = [
+                (genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds)))
+                for first in range(0, spec.n_seeds, spec.chunk)
+            ]
         writer.open()
         executor = make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     except (ValueError, FileNotFoundError) as exc:
@@ -214,8 +275,12 @@ def _import_jobs(cfg: DictConfig, out: Path):
             raise ValueError(f"{cfg.input} line {line}: {exc}") from None
         records.append((index, record))
     task = task_spec(cfg.task).name
-    settings = {"kind": "import", "input": str(Path(cfg.input).resolve()), "task": task,
-                "lines": len(records)}
+    settings = {
+        "kind": "import",
+        "input": str(Path(cfg.input).resolve()),
+        "task": task,
+        "lines": len(records),
+    }
     size = max(1, int(cfg.chunk) // 10)
     jobs = [(import_chunk, (task, records[i : i + size])) for i in range(0, len(records), size)]
     return PartWriter(out, POOL_SCHEMA, settings), jobs
@@ -225,30 +290,42 @@ def _control_jobs(cfg: DictConfig, out: Path):
     source_dir = Path(cfg.control.source_pool)
     manifest = read_manifest(source_dir)
     task = manifest["settings"]["task"]
-    sources = read_parts(source_dir, ["network_id", "n_neurons", "n_edges", "stratum",
-                                      "baseline_seeds"])
+    sources = read_parts(
+        source_dir, ["network_id", "n_neurons", "n_edges", "stratum", "baseline_seeds"]
+    )
     sources = sources[sources.stratum != "weak"].sort_values("network_id")
     # A graph with E < N - 1 edges cannot be weakly connected: no control can match it.
     unmatched = sources[sources.n_edges < sources.n_neurons - 1]
     if len(unmatched):
-        print(f"control: {len(unmatched)} competent network(s) have too few edges to match "
-              f"with a weakly connected graph; skipped: {unmatched.network_id.tolist()[:10]}",
-              file=sys.stderr)
+        print(
+            f"control: {len(unmatched)} competent network(s) have too few edges to match "
+            f"with a weakly connected graph; skipped: {unmatched.network_id.tolist()[:10]}",
+            file=sys.stderr,
+        )
         sources = sources[sources.n_edges >= sources.n_neurons - 1]
     if sources.empty:
         raise ValueError(f"{source_dir} has no competent (non-weak) networks to match")
-    settings = {"kind": "control", "source": str(source_dir.resolve()),
-                "source_fingerprint": manifest["fingerprint"], "task": task,
-                "per_network": int(cfg.control.per_network), "seed": int(cfg.control.seed)}
+    settings = {
+        "kind": "control",
+        "source": str(source_dir.resolve()),
+        "source_fingerprint": manifest["fingerprint"],
+        "task": task,
+        "per_network": int(cfg.control.per_network),
+        "seed": int(cfg.control.seed),
+    }
     writer = PartWriter(out, POOL_SCHEMA, settings)
     records = sources.to_dict("records")
     size = max(1, int(cfg.chunk) // (10 * int(cfg.control.per_network)))
-    jobs = [(control_chunk, (task, int(cfg.control.per_network), int(cfg.control.seed),
-                             records[i : i + size])) for i in range(0, len(records), size)]
+    jobs = [
+        (
+            control_chunk,
+            (task, int(cfg.control.per_network), int(cfg.control.seed), records[i : i + size]),
+        )
+        for i in range(0, len(records), size)
+    ]
     return writer, jobs
 
 
 def read_pool(directory: str | Path):
     read_manifest(directory)
     return read_parts(directory)
-

@@ -6,8 +6,14 @@ import sys
 import time
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.progress import TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 
 class CampaignProgress:
@@ -58,5 +64,7 @@ class CampaignProgress:
 
     def end_run(self, stats: dict) -> None:
         self._progress.advance(self._runs)
-        self._say(f"run {self._name}: generation {stats['generation']}, "
-                  f"best fitness {stats['best_fitness']:.4f}")
+        self._say(
+            f"run {self._name}: generation {stats['generation']}, "
+            f"best fitness {stats['best_fitness']:.4f}"
+        )

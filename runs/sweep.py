@@ -77,11 +77,16 @@ def network_rows(spec: SweepSpec, pool_rows: list[dict[str, Any]]) -> list[dict[
     """All rows of some pool networks (a worker's job)."""
     points = spec.points()
     # the frozen baseline first, then the grid (frozen grid points share its episodes)
-    with_base = Points(np.r_[0.0, points.eta], np.r_[0.0, points.decay],
-                       np.r_[0, points.protocol])
+    with_base = Points(np.r_[0.0, points.eta], np.r_[0.0, points.decay], np.r_[0, points.protocol])
     # the switch step each requested step resolves to (the variant's default for None)
-    steps = {switch: (resolve_variant(spec.task, spec.variant, switch)[1]
-                      if spec.variant is not None else None) for switch in spec.switch_steps}
+    steps = {
+        switch: (
+            resolve_variant(spec.task, spec.variant, switch)[1]
+            if spec.variant is not None
+            else None
+        )
+        for switch in spec.switch_steps
+    }
     episodes = {switch: spec.episodes(switch) for switch in spec.switch_steps}  # built once
     rows = []
     for pool_row in pool_rows:
@@ -131,9 +136,10 @@ def select_networks(pool: pd.DataFrame, flt: dict[str, Any]) -> pd.DataFrame:
         chosen = pd.concat([chosen, weak.iloc[np.sort(take)]])
     per_stratum = flt.get("per_stratum")
     if per_stratum:
-        groups = [g.iloc[np.sort(rng.choice(len(g), size=min(int(per_stratum), len(g)),
-                                            replace=False))]
-                  for _, g in chosen.groupby("stratum", sort=True)]
+        groups = [
+            g.iloc[np.sort(rng.choice(len(g), size=min(int(per_stratum), len(g)), replace=False))]
+            for _, g in chosen.groupby("stratum", sort=True)
+        ]
         chosen = pd.concat(groups) if groups else chosen.iloc[:0]
     chosen = chosen.drop_duplicates("network_id").sort_values("network_id")
     if flt.get("limit"):
@@ -144,10 +150,16 @@ def select_networks(pool: pd.DataFrame, flt: dict[str, Any]) -> pd.DataFrame:
 def sweep_spec(cfg: DictConfig) -> SweepSpec:
     switch = cfg.switch_steps if cfg.switch_steps is not None else [None]
     variant = None if cfg.variant in (None, "none") else cfg.variant
-    return SweepSpec(cfg.task, tuple(float(v) for v in cfg.grid.eta),
-                     tuple(float(v) for v in cfg.grid.decay), tuple(int(s) for s in cfg.seeds),
-                     variant, tuple(None if s is None else int(s) for s in switch),
-                     cfg.protocol, cfg.rule)
+    return SweepSpec(
+        cfg.task,
+        tuple(float(v) for v in cfg.grid.eta),
+        tuple(float(v) for v in cfg.grid.decay),
+        tuple(int(s) for s in cfg.seeds),
+        variant,
+        tuple(None if s is None else int(s) for s in switch),
+        cfg.protocol,
+        cfg.rule,
+    )
 
 
 def sweep_command(cfg: DictConfig) -> int:
@@ -157,15 +169,22 @@ def sweep_command(cfg: DictConfig) -> int:
         pool_manifest = read_manifest(pool_dir)
         pool_task = pool_manifest["settings"]["task"]
         if pool_task != spec.task:
-            raise ValueError(f"pool {pool_dir} is a {pool_task} pool, the sweep's task is "
-                             f"{spec.task}")
+            raise ValueError(
+                f"pool {pool_dir} is a {pool_task} pool, the sweep's task is {spec.task}"
+            )
         flt = OmegaConf.to_container(cfg.filter)
         networks = select_networks(read_parts(pool_dir), flt)
         if networks.empty:
             raise ValueError(f"the filter {flt} leaves no networks of {pool_dir}")
-        settings = {"kind": "sweep", "name": cfg.name, **asdict(spec), "filter": flt,
-                    "pool": str(pool_dir.resolve()), "pool_fingerprint":
-                    pool_manifest["fingerprint"], "chunk": int(cfg.chunk)}
+        settings = {
+            "kind": "sweep",
+            "name": cfg.name,
+            **asdict(spec),
+            "filter": flt,
+            "pool": str(pool_dir.resolve()),
+            "pool_fingerprint": pool_manifest["fingerprint"],
+            "chunk": int(cfg.chunk),
+        }
         writer = PartWriter(Path(cfg.out), SWEEP_SCHEMA, settings).open()
         executor = make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     except (ValueError, FileNotFoundError, TypeError) as exc:
@@ -181,11 +200,18 @@ def sweep_command(cfg: DictConfig) -> int:
     seconds = time.perf_counter() - t0
     n_rows = len(records) * len(spec.switch_steps) * len(spec.etas) * len(spec.decays)
     writer.finish(networks=len(records), rows=n_rows, seeds=list(spec.seeds))
-    print(f"sweep {cfg.name}: {len(records)} networks, {n_rows} rows in {cfg.out} "
-          f"({ran} of {len(jobs)} parts computed now, {seconds:.1f} s)")
+    print(
+        f"sweep {cfg.name}: {len(records)} networks, {n_rows} rows in {cfg.out} "
+        f"({ran} of {len(jobs)} parts computed now, {seconds:.1f} s)"
+    )
     if cfg.analyze:
         from .analyze import analyze_sweeps
 
-        analyze_sweeps({cfg.name: Path(cfg.out)}, Path(cfg.analysis_out), cfg.tracking_uri,
-                       cfg.mlflow_experiment, task=spec.task)
+        analyze_sweeps(
+            {cfg.name: Path(cfg.out)},
+            Path(cfg.analysis_out),
+            cfg.tracking_uri,
+            cfg.mlflow_experiment,
+            task=spec.task,
+        )
     return 0

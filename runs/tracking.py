@@ -38,13 +38,13 @@ def experiment_id(client: MlflowClient, name: str, artifact_root: str | None = N
 
 
 def find_run(client: MlflowClient, exp_id: str, key: str):
-    runs = client.search_runs([exp_id], filter_string=f"tags.`{KEY_TAG}` = '{key}'",
-                              max_results=5)
+    runs = client.search_runs([exp_id], filter_string=f"tags.`{KEY_TAG}` = '{key}'", max_results=5)
     return runs[0] if runs else None
 
 
-def open_run(client: MlflowClient, exp_id: str, key: str, name: str,
-             tags: dict[str, str] | None = None):
+def open_run(
+    client: MlflowClient, exp_id: str, key: str, name: str, tags: dict[str, str] | None = None
+):
     """The run tagged ``key`` (reopened if it was interrupted), or a new one."""
     run = find_run(client, exp_id, key)
     if run is None:
@@ -75,12 +75,16 @@ def logged_steps(client: MlflowClient, run_id: str, metric: str) -> set[int]:
     return {m.step for m in client.get_metric_history(run_id, metric)}
 
 
-def log_step_metrics(client: MlflowClient, run_id: str, step: int, values: dict[str, Any],
-                     timestamp_ms: int = 0) -> None:
+def log_step_metrics(
+    client: MlflowClient, run_id: str, step: int, values: dict[str, Any], timestamp_ms: int = 0
+) -> None:
     """One step's metrics in batches of 1000 (MLflow's limit); a GA generation's ~20
     metrics are one batch, i.e. one transaction in the SQL store."""
-    metrics = [Metric(k, float(v), timestamp_ms, step) for k, v in values.items()
-               if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)]
+    metrics = [
+        Metric(k, float(v), timestamp_ms, step)
+        for k, v in values.items()
+        if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    ]
     for i in range(0, len(metrics), 1000):
         client.log_batch(run_id, metrics=metrics[i : i + 1000])
 

@@ -1,11 +1,12 @@
 """``--full-golden``: also run the tests marked ``full_golden`` (every golden row, slow)."""
 
-import pytest
-
 
 def pytest_addoption(parser):
-    parser.addoption("--full-golden", action="store_true",
-                     help="run the full-golden-set tests (every non-stationary row)")
+    parser.addoption(
+        "--full-golden",
+        action="store_true",
+        help="run the full-golden-set tests (every non-stationary row)",
+    )
 
 
 def pytest_configure(config):

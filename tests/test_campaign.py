@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
-
 from morphoplast.evo.algorithm import GASettings, run_ga
 from morphoplast.evo.conditions import make_condition
 from morphoplast.evo.executors import make_executor
@@ -20,18 +19,34 @@ from morphoplast.evo.fitness import FitnessTask, individual_fitness
 from morphoplast.evo.toolbox import GenomeShape, make_toolbox
 from morphoplast.runs.cli import main
 
-SMALL = ["campaign=cartpole", "seeds=[1000,1001]", "ga.population=10", "ga.generations=3",
-         "executor=serial", "progress=false"]
+SMALL = [
+    "campaign=cartpole",
+    "seeds=[1000,1001]",
+    "ga.population=10",
+    "ga.generations=3",
+    "executor=serial",
+    "progress=false",
+]
 
 
 def campaign_args(tmp: Path, *extra: str) -> list[str]:
-    return ["campaign", *SMALL, f"out={tmp / 'out'}", f"tracking_uri=sqlite:///{tmp / 'mlflow.db'}",
-            f"artifact_root={tmp / 'artifacts'}", *extra]
+    return [
+        "campaign",
+        *SMALL,
+        f"out={tmp / 'out'}",
+        f"tracking_uri=sqlite:///{tmp / 'mlflow.db'}",
+        f"artifact_root={tmp / 'artifacts'}",
+        *extra,
+    ]
 
 
 def cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "morphoplast.runs.cli", *args],
-                          capture_output=True, text=True, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "morphoplast.runs.cli", *args],
+        capture_output=True,
+        text=True,
+        **kwargs,
+    )
 
 
 def campaign_runs(uri: str, experiment: str = "cartpole_10x10") -> dict:
@@ -74,13 +89,27 @@ def test_small_campaign_end_to_end(finished_campaign):
         params = run.data.params
         assert params["condition"] == key.split("/")[1] and params["task"] == "cartpole"
         assert params["ga.population"] == "10" and params["ga.elites"] == "2"
-        for metric in ("best_fitness", "mean_fitness", "median_fitness", "std_fitness",
-                       "viable", "best_eta", "best_decay", "mean_eta", "std_eta",
-                       "best_reward", "eval_seconds"):
+        for metric in (
+            "best_fitness",
+            "mean_fitness",
+            "median_fitness",
+            "std_fitness",
+            "viable",
+            "best_eta",
+            "best_decay",
+            "mean_eta",
+            "std_eta",
+            "best_reward",
+            "eval_seconds",
+        ):
             assert [s for s, _ in metric_steps(uri, run.info.run_id, metric)] == [0, 1, 2, 3]
         artifacts = {a.path for a in MlflowClient(uri).list_artifacts(run.info.run_id)}
-        assert artifacts >= {"best_genome.json", "final_population.json", "generations.csv",
-                             "convergence.png"}
+        assert artifacts >= {
+            "best_genome.json",
+            "final_population.json",
+            "generations.csv",
+            "convergence.png",
+        }
     # Condition semantics: A frozen, B fixed at the CartPole defaults, C evolved in range.
     for seed in (1000, 1001):
         pop = json.loads((tmp / "out" / "A" / str(seed) / "checkpoint.json").read_text())
@@ -88,8 +117,7 @@ def test_small_campaign_end_to_end(finished_campaign):
         pop = json.loads((tmp / "out" / "B" / str(seed) / "checkpoint.json").read_text())
         assert {(i["eta"], i["decay"]) for i in pop["population"]} == {(-0.01, 0.01)}
         pop = json.loads((tmp / "out" / "C" / str(seed) / "checkpoint.json").read_text())
-        assert all(-0.5 <= i["eta"] <= 0.5 and 0.0 <= i["decay"] <= 0.1
-                   for i in pop["population"])
+        assert all(-0.5 <= i["eta"] <= 0.5 and 0.0 <= i["decay"] <= 0.1 for i in pop["population"])
         run_id = runs[f"cartpole_10x10/C/{seed}"].info.run_id
         assert metric_steps(uri, run_id, "std_eta")[0][1] > 0.1  # initial U(-0.5, 0.5) etas
     # elitism: best fitness never decreases
@@ -101,8 +129,18 @@ def test_small_campaign_end_to_end(finished_campaign):
 def test_compare_report(finished_campaign):
     tmp = finished_campaign
     uri = f"sqlite:///{tmp / 'mlflow.db'}"
-    assert main(["compare", "experiment=cartpole_10x10", f"tracking_uri={uri}",
-                 f"out={tmp / 'report'}", "level=0.05"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "experiment=cartpole_10x10",
+                f"tracking_uri={uri}",
+                f"out={tmp / 'report'}",
+                "level=0.05",
+            ]
+        )
+        == 0
+    )
     report = (tmp / "report" / "report.md").read_text()
     assert "Mann-Whitney" in report and "binomial sign test" in report
     for figure in ("convergence.png", "eta_trajectories.png", "final_distributions.png"):
@@ -113,7 +151,8 @@ def test_compare_report(finished_campaign):
     exp = client.get_experiment_by_name("cartpole_10x10")
     compare = client.search_runs([exp.experiment_id], "tags.report = 'compare'")
     assert compare and {a.path for a in client.list_artifacts(compare[0].info.run_id)} == {
-        "compare"}
+        "compare"
+    }
 
 
 def test_rerun_of_a_finished_campaign_changes_nothing(finished_campaign):
@@ -128,8 +167,11 @@ def test_rerun_of_a_finished_campaign_changes_nothing(finished_campaign):
 
 def test_kill_and_resume_gives_the_uninterrupted_result(tmp_path, finished_campaign):
     args = campaign_args(tmp_path, "compare=false")
-    proc = subprocess.Popen([sys.executable, "-m", "morphoplast.runs.cli", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "morphoplast.runs.cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     victim = tmp_path / "out" / "B" / "1000" / "checkpoint.json"
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None:
@@ -164,11 +206,14 @@ def test_same_result_serial_processes_and_dask(tmp_path, ga_setup, kind):
     toolbox, task = ga_setup
     settings = GASettings(population=10, generations=2)
     results = {}
-    for name, executor in (("serial", make_executor("serial")),
-                           (kind, make_executor(kind, workers=2))):
+    for name, executor in (
+        ("serial", make_executor("serial")),
+        (kind, make_executor(kind, workers=2)),
+    ):
         try:
             evaluate_many = lambda items, ex=executor: ex.map(  # noqa: E731
-                _fitness_of, [(task, i) for i in items])
+                _fitness_of, [(task, i) for i in items]
+            )
             result = run_ga(toolbox, settings, 1000, evaluate_many, tmp_path / name / "ck.json")
         finally:
             executor.close()
@@ -189,8 +234,12 @@ def test_ga_is_a_function_of_its_seed(tmp_path, ga_setup):
     settings = GASettings(population=10, generations=1)
     serial = make_executor("serial")
     run = lambda seed, d: run_ga(  # noqa: E731
-        toolbox, settings, seed, lambda items: serial.map(_fitness_of, [(task, i) for i in items]),
-        tmp_path / d / "ck.json")
+        toolbox,
+        settings,
+        seed,
+        lambda items: serial.map(_fitness_of, [(task, i) for i in items]),
+        tmp_path / d / "ck.json",
+    )
     a, b, c = run(7, "a"), run(7, "b"), run(8, "c")
     keys = lambda r: [i.key() for i in r.population]  # noqa: E731
     assert keys(a) == keys(b) and keys(a) != keys(c)
@@ -240,10 +289,25 @@ def _free_port() -> int:
 def test_campaign_into_a_real_mlflow_server(tmp_path):
     port = _free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
-         "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-         "--default-artifact-root", str(tmp_path / "server-artifacts"), "--workers", "1"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        [
+            sys.executable,
+            "-m",
+            "mlflow",
+            "server",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--backend-store-uri",
+            f"sqlite:///{tmp_path / 'server.db'}",
+            "--default-artifact-root",
+            str(tmp_path / "server-artifacts"),
+            "--workers",
+            "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     uri = f"http://127.0.0.1:{port}"
     try:
         deadline = time.time() + 120
@@ -253,16 +317,27 @@ def test_campaign_into_a_real_mlflow_server(tmp_path):
                 break
             except Exception:
                 time.sleep(0.5)
-        args = ["campaign", "campaign=cartpole", "conditions=[C]", "seeds=[1000]",
-                "ga.population=10", "ga.generations=1", "executor=serial", "progress=false",
-                "compare=false", f"out={tmp_path / 'out'}", f"tracking_uri={uri}"]
+        args = [
+            "campaign",
+            "campaign=cartpole",
+            "conditions=[C]",
+            "seeds=[1000]",
+            "ga.population=10",
+            "ga.generations=1",
+            "executor=serial",
+            "progress=false",
+            "compare=false",
+            f"out={tmp_path / 'out'}",
+            f"tracking_uri={uri}",
+        ]
         assert main(args) == 0
         runs = campaign_runs(uri)
         (run,) = runs.values()
         assert [s for s, _ in metric_steps(uri, run.info.run_id, "best_fitness")] == [0, 1]
         assert np.isfinite(run.data.metrics["best_fitness"])
         assert {a.path for a in MlflowClient(uri).list_artifacts(run.info.run_id)} >= {
-            "best_genome.json"}
+            "best_genome.json"
+        }
     finally:
         server.terminate()
         server.wait(timeout=30)

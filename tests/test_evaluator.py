@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 from golden import load_golden
-
 from morphoplast.development import Genome, grow_network
 from morphoplast.development.network import Network
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate, task_fitness
@@ -54,8 +53,12 @@ def test_plastic_episodes_match_the_reference():
     assert same / total >= 0.99
 
 
-NONSTATIONARY_FIELDS = ("baseline_total_reward", "plastic_total_reward",
-                        "plastic_phase1_reward", "plastic_phase2_reward")
+NONSTATIONARY_FIELDS = (
+    "baseline_total_reward",
+    "plastic_total_reward",
+    "plastic_phase1_reward",
+    "plastic_phase2_reward",
+)
 
 
 def nonstationary_agreement(rows_by_network):
@@ -71,20 +74,30 @@ def nonstationary_agreement(rows_by_network):
             groups.setdefault((row["variant"], row["switch_step"]), []).append(row)
         for (variant, switch), group in groups.items():
             # point 0 is the baseline (frozen), then the group's points
-            points = Points([0.0] + [g["eta"] for g in group], [0.0] + [g["decay"] for g in group],
-                            [0] + [OFF_ON if g["protocol"] == "off_on" else 0 for g in group])
-            episodes = Episodes("cartpole", seeds=group[0]["seeds"], variant=variant,
-                                switch_step=switch)
+            points = Points(
+                [0.0] + [g["eta"] for g in group],
+                [0.0] + [g["decay"] for g in group],
+                [0] + [OFF_ON if g["protocol"] == "off_on" else 0 for g in group],
+            )
+            episodes = Episodes(
+                "cartpole", seeds=group[0]["seeds"], variant=variant, switch_step=switch
+            )
             ev = evaluate(net, episodes, points)
             base = ev.rewards[0].mean()
             for i, g in enumerate(group, start=1):
-                got = (base, ev.rewards[i].mean(), ev.phase1_rewards[i].mean(),
-                       ev.phase2_rewards[i].mean())
+                got = (
+                    base,
+                    ev.rewards[i].mean(),
+                    ev.phase1_rewards[i].mean(),
+                    ev.phase2_rewards[i].mean(),
+                )
                 want = tuple(g[f] for f in NONSTATIONARY_FIELDS)
                 total += 1
                 same += all(abs(a - b) <= 1e-9 for a, b in zip(got, want, strict=True))
-                for key, stat in (("phase1_mean_abs_dw", ev.phase1_mean_abs_dw),
-                                  ("phase2_mean_abs_dw", ev.phase2_mean_abs_dw)):
+                for key, stat in (
+                    ("phase1_mean_abs_dw", ev.phase1_mean_abs_dw),
+                    ("phase2_mean_abs_dw", ev.phase2_mean_abs_dw),
+                ):
                     if g[key]:
                         worst_dw = max(worst_dw, abs(stat[i].mean() / g[key] - 1))
     return same, total, worst_dw
@@ -121,8 +134,12 @@ def test_ga_individuals_evaluate_to_the_reference_fitness():
         dims = (4, 2) if task == "cartpole" else (6, 3)
         net = grow_network(Genome.from_dict(r["genome"]), *dims)
         switch = r["switch"] or {}
-        episodes = Episodes(task, seeds=r["seeds"], variant=switch.get("variant"),
-                            switch_step=switch.get("switch_step"))
+        episodes = Episodes(
+            task,
+            seeds=r["seeds"],
+            variant=switch.get("variant"),
+            switch_step=switch.get("switch_step"),
+        )
         ev = evaluate(net, episodes, Points.one(r["eta"], r["decay"]))
         assert ev.fitness(task)[0] == pytest.approx(r["ref_fitness"], abs=1e-9), r["run_seed"]
 
@@ -136,14 +153,18 @@ ORACLE_CASES = [
     (3, "acrobot", "link2_mass_2x", None, 0.003, 0.05, "always"),
     (3, "acrobot", "link2_mass_2x", 30, -0.01, 0.0, "off_on"),
 ]
-ORACLE_SEEDS = {"cartpole": (42, 43, 44), "acrobot": (42,)}  # the NumPy oracle is slow on 400 neurons
+ORACLE_SEEDS = {
+    "cartpole": (42, 43, 44),
+    "acrobot": (42,),
+}  # the NumPy oracle is slow on 400 neurons
 
 
 @pytest.mark.parametrize("case", ORACLE_CASES, ids=lambda c: f"{c[1]}-{c[2]}-{c[6]}")
 def test_compiled_rollout_equals_the_gymnasium_oracle(case):
     index, task, variant, switch, eta, decay, protocol = case
-    name, dims = ("cartpole_networks", (4, 2)) if task == "cartpole" else ("acrobot_networks",
-                                                                         (6, 3))
+    name, dims = (
+        ("cartpole_networks", (4, 2)) if task == "cartpole" else ("acrobot_networks", (6, 3))
+    )
     competent = [r for r in load_golden(name) if r["stratum"] != "weak"]
     net = Network.from_record(competent[index], *dims)
     episodes = Episodes(task, seeds=ORACLE_SEEDS[task], variant=variant, switch_step=switch)

@@ -13,18 +13,18 @@ import numpy as np
 import pandas as pd
 import pytest
 from golden import load_golden
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
-
 from morphoplast.development import random_genome
 from morphoplast.runs.cli import main
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 START = 3_000_000
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "morphoplast.runs.cli", *args],
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "morphoplast.runs.cli", *args], capture_output=True, text=True
+    )
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +54,13 @@ def test_pool_regenerates_the_published_genomes(pool_dir):
 
 def test_pool_strata_follow_the_baseline(pool_dir):
     pool = pd.read_parquet(pool_dir)
-    bounds = [(-np.inf, 200, "weak"), (200, 350, "low_mid"), (350, 450, "high_mid"),
-              (450, 475, "near_perfect"), (475, np.inf, "perfect")]
+    bounds = [
+        (-np.inf, 200, "weak"),
+        (200, 350, "low_mid"),
+        (350, 450, "high_mid"),
+        (450, 475, "near_perfect"),
+        (475, np.inf, "perfect"),
+    ]
     for row in pool.itertuples():
         (name,) = [s for lo, hi, s in bounds if lo <= row.baseline_mean < hi]
         assert row.stratum == name
@@ -72,8 +77,18 @@ def test_rerunning_a_pool_keeps_it(pool_dir):
 
 def test_random_rnn_control_pool(pool_dir, tmp_path):
     out = tmp_path / "control"
-    assert main(["pool", "control.enabled=true", f"control.source_pool={pool_dir}",
-                 "executor=serial", f"out={out}"]) == 0
+    assert (
+        main(
+            [
+                "pool",
+                "control.enabled=true",
+                f"control.source_pool={pool_dir}",
+                "executor=serial",
+                f"out={out}",
+            ]
+        )
+        == 0
+    )
     control = pd.read_parquet(out)
     pool = pd.read_parquet(pool_dir).set_index("network_id")
     competent = pool[pool.stratum != "weak"]
@@ -91,18 +106,41 @@ def test_random_rnn_control_pool(pool_dir, tmp_path):
         assert connected_components(graph, directed=True, connection="weak")[0] == 1
         assert list(row.baseline_seeds) == list(src.baseline_seeds)
     again = tmp_path / "again"
-    assert main(["pool", "control.enabled=true", f"control.source_pool={pool_dir}",
-                 "executor=serial", f"out={again}"]) == 0
+    assert (
+        main(
+            [
+                "pool",
+                "control.enabled=true",
+                f"control.source_pool={pool_dir}",
+                "executor=serial",
+                f"out={again}",
+            ]
+        )
+        == 0
+    )
     pd.testing.assert_frame_equal(pd.read_parquet(again), control)  # seeded
 
 
-SMALL_SWEEP = ["experiment=primary", "executor=serial", "chunk=1", "filter.per_stratum=2",
-               "grid.eta=[-0.02,0.0,0.02]", "grid.decay=[0.0,0.01]", "seeds=[42,43,44,45]"]
+SMALL_SWEEP = [
+    "experiment=primary",
+    "executor=serial",
+    "chunk=1",
+    "filter.per_stratum=2",
+    "grid.eta=[-0.02,0.0,0.02]",
+    "grid.decay=[0.0,0.01]",
+    "seeds=[42,43,44,45]",
+]
 
 
 def sweep_args(pool: Path, tmp: Path, *extra: str) -> list[str]:
-    return ["sweep", *SMALL_SWEEP, f"pool={pool}", f"out={tmp / 'sweep'}",
-            f"tracking_uri=sqlite:///{tmp / 'mlflow.db'}", *extra]
+    return [
+        "sweep",
+        *SMALL_SWEEP,
+        f"pool={pool}",
+        f"out={tmp / 'sweep'}",
+        f"tracking_uri=sqlite:///{tmp / 'mlflow.db'}",
+        *extra,
+    ]
 
 
 def test_small_sweep_rows(pool_dir, tmp_path):
@@ -113,7 +151,8 @@ def test_small_sweep_rows(pool_dir, tmp_path):
     assert rows.network_id.nunique() == per_stratum.sum()
     assert len(rows) == per_stratum.sum() * 6
     assert sorted(set(zip(rows.eta, rows.decay, strict=True))) == [
-        (e, d) for e in (-0.02, 0.0, 0.02) for d in (0.0, 0.01)]
+        (e, d) for e in (-0.02, 0.0, 0.02) for d in (0.0, 0.01)
+    ]
     for row in rows.itertuples():
         assert len(row.rewards) == 4 and len(row.baseline_rewards) == 4
         if row.eta == 0.0:  # a frozen grid point is the baseline, episode by episode
@@ -132,8 +171,12 @@ def test_small_sweep_end_to_end_with_analysis_and_mlflow(pool_dir, tmp_path):
     assert set(strata.stratum) == set(rows.stratum)
     for row in strata.itertuples():  # the oracle gain is the best point's mean gain
         sub = rows[rows.stratum == row.stratum]
-        gains = sub.assign(gain=[np.mean(a) - np.mean(b) for a, b in
-                                 zip(sub.rewards, sub.baseline_rewards, strict=True)])
+        gains = sub.assign(
+            gain=[
+                np.mean(a) - np.mean(b)
+                for a, b in zip(sub.rewards, sub.baseline_rewards, strict=True)
+            ]
+        )
         oracle = gains.groupby("network_id").gain.max().mean()
         assert row.oracle_gain == pytest.approx(oracle)
     assert "Oracle" in (analysis / "report.md").read_text()
@@ -144,8 +187,11 @@ def test_small_sweep_end_to_end_with_analysis_and_mlflow(pool_dir, tmp_path):
     exp = client.get_experiment_by_name("sweeps")
     (run,) = client.search_runs([exp.experiment_id], "tags.analysis = 'true'")
     assert run.info.status == "FINISHED" and len(run.data.metrics) > 10
-    assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {"report.md", "tables",
-                                                                         "figures"}
+    assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {
+        "report.md",
+        "tables",
+        "figures",
+    }
 
 
 def _sweep_rows(directory: Path) -> pd.DataFrame:
@@ -161,8 +207,11 @@ def test_sweep_kill_and_resume_gives_the_same_rows(pool_dir, tmp_path):
     assert main(sweep_args(pool_dir, ref, "analyze=false")) == 0
     victim = tmp_path / "victim"
     args = sweep_args(pool_dir, victim, "analyze=false")
-    proc = subprocess.Popen([sys.executable, "-m", "morphoplast.runs.cli", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "morphoplast.runs.cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
         if len(list((victim / "sweep").glob("part-*.parquet"))) >= 2:
@@ -203,29 +252,53 @@ def golden_pool(tmp_path_factory):
     records = [r for r in load_golden("cartpole_networks") if r["network_id"] in set(ids)]
     tmp = tmp_path_factory.mktemp("golden_pool")
     (tmp / "genomes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
-    assert main(["pool", f"input={tmp / 'genomes.jsonl'}", "executor=serial",
-                 f"out={tmp / 'pool'}"]) == 0
+    assert (
+        main(["pool", f"input={tmp / 'genomes.jsonl'}", "executor=serial", f"out={tmp / 'pool'}"])
+        == 0
+    )
     return tmp / "pool", set(ids)
 
 
 @pytest.mark.parametrize("variant", ["heavy_pole", "gravity_2x"])
 @pytest.mark.parametrize("protocol", ["always", "off_on"])
-def test_sweep_reproduces_the_golden_nonstationary_rows(golden_pool, tmp_path, variant,
-                                                        protocol):
+def test_sweep_reproduces_the_golden_nonstationary_rows(golden_pool, tmp_path, variant, protocol):
     pool, ids = golden_pool
     name = f"{'nonstationary' if protocol == 'always' else 'off_on'}_{variant}"
-    assert main(["sweep", f"experiment={name}", "filter.strata=null", f"pool={pool}",
-                 f"out={tmp_path / 'sweep'}", "executor=serial", "analyze=false"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                f"experiment={name}",
+                "filter.strata=null",
+                f"pool={pool}",
+                f"out={tmp_path / 'sweep'}",
+                "executor=serial",
+                "analyze=false",
+            ]
+        )
+        == 0
+    )
     rows = pd.read_parquet(tmp_path / "sweep").set_index(["network_id", "eta", "decay"])
-    golden = [r for r in load_golden("cartpole_nonstationary") if r["network_id"] in ids
-              and r["variant"] == variant and r["protocol"] == protocol]
+    golden = [
+        r
+        for r in load_golden("cartpole_nonstationary")
+        if r["network_id"] in ids and r["variant"] == variant and r["protocol"] == protocol
+    ]
     same = 0
     for g in golden:
         row = rows.loc[(g["network_id"], g["eta"], g["decay"])]
-        got = (np.mean(row.baseline_rewards), np.mean(row.rewards),
-               np.mean(row.phase1_rewards), np.mean(row.phase2_rewards))
-        want = (g["baseline_total_reward"], g["plastic_total_reward"],
-                g["plastic_phase1_reward"], g["plastic_phase2_reward"])
+        got = (
+            np.mean(row.baseline_rewards),
+            np.mean(row.rewards),
+            np.mean(row.phase1_rewards),
+            np.mean(row.phase2_rewards),
+        )
+        want = (
+            g["baseline_total_reward"],
+            g["plastic_total_reward"],
+            g["plastic_phase1_reward"],
+            g["plastic_phase2_reward"],
+        )
         same += all(abs(a - b) <= 1e-9 for a, b in zip(got, want, strict=True))
     assert len(golden) == len(ids) * 22
     assert same / len(golden) >= 0.99
