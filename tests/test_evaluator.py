@@ -62,8 +62,9 @@ NONSTATIONARY_FIELDS = (
 
 
 def nonstationary_agreement(rows_by_network):
-    """Fraction of golden non-stationary rows reproduced to 1e-9 (rewards), and the
-    largest relative error of the phase weight-change statistics."""
+    """How many golden non-stationary rows are reproduced to 1e-9 (rewards), and the
+    largest relative error of the phase weight-change statistics over those rows (where
+    the episodes differ, so do the weight changes)."""
     networks = {r["network_id"]: r for r in load_golden("cartpole_networks")}
     same = total = 0
     worst_dw = 0.0
@@ -93,7 +94,9 @@ def nonstationary_agreement(rows_by_network):
                 )
                 want = tuple(g[f] for f in NONSTATIONARY_FIELDS)
                 total += 1
-                same += all(abs(a - b) <= 1e-9 for a, b in zip(got, want, strict=True))
+                if not all(abs(a - b) <= 1e-9 for a, b in zip(got, want, strict=True)):
+                    continue
+                same += 1
                 for key, stat in (
                     ("phase1_mean_abs_dw", ev.phase1_mean_abs_dw),
                     ("phase2_mean_abs_dw", ev.phase2_mean_abs_dw),
