@@ -268,7 +268,7 @@ def main() -> None:
     )
 
     # 3. peak memory of real sweeps of two pool sizes
-    print("\npeak memory of `morphoplast sweep experiment=primary` (2 workers):")
+    print("\npeak memory of `morphoplast sweep study=primary` (2 workers):")
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.memory_networks:
             pool = Path(tmp) / f"pool{n}"
@@ -287,7 +287,7 @@ def main() -> None:
             )
             code = (
                 "import resource, sys; from morphoplast.runs.cli import main; "
-                f"rc = main(['sweep', 'experiment=primary', 'pool={pool}', "
+                f"rc = main(['sweep', 'study=primary', 'pool={pool}', "
                 f"'out={Path(tmp) / f'sweep{n}'}', 'analyze=false', "
                 f"'executor.workers={args.workers}']); "
                 "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "

@@ -1,11 +1,11 @@
-# morphoplast sweep experiment=primary|extended|nonstationary_heavy_pole|... [overrides]
-# Every experiment of spec section 6 is a config in conf/experiment/.
+# morphoplast sweep study=primary|extended|nonstationary_heavy_pole|... [overrides]
+# Every experiment of spec section 6 is a study config in conf/study/.
 defaults:
   - _self_
   - executor: processes
-  - experiment: primary
+  - study: primary
 
-name: ???                   # set by the experiment
+name: ???                   # set by the study
 task: cartpole
 pool: outputs/pools/${task}
 filter:

@@ -8,8 +8,6 @@ what an uninterrupted run does. Every generation is checkpointed atomically as J
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -18,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..fileio import atomic_write_text
 from .toolbox import individual_from_dict
 
 CHECKPOINT_FORMAT = "morphoplast-ga-checkpoint/1"
@@ -139,17 +138,7 @@ def save_checkpoint(
         "history": history,
         "cache": cache,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, json.dumps(data))
 
 
 def load_checkpoint(path: Path, run_seed: int, settings: GASettings) -> dict | None:

@@ -9,10 +9,10 @@ from tqdm import tqdm
 
 from ..development import GenomeError, grow_network
 from ..envs.tasks import task_spec
+from ..fileio import atomic_write
 from .errors import UsageError
 from .records import (
     InputError,
-    atomic_output,
     error_record,
     genome_of,
     read_records,
@@ -39,7 +39,7 @@ def develop_command(cfg: DictConfig) -> int:
     spec = _task(cfg)
     records = _records(cfg.input)
     failures = 0
-    with atomic_output(cfg.out) as out:
+    with atomic_write(cfg.out) as out:
         for line, record in tqdm(
             records, desc="develop", unit="genome", disable=None, file=sys.stderr
         ):

@@ -18,10 +18,10 @@ from tqdm import tqdm
 from ..development import GenomeError, grow_network
 from ..envs.tasks import task_spec
 from ..evaluation.evaluator import Episodes, Points, evaluate
+from ..fileio import atomic_write
 from .errors import UsageError
 from .records import (
     InputError,
-    atomic_output,
     error_record,
     genome_of,
     read_records,
@@ -104,7 +104,7 @@ def evaluate_command(cfg: DictConfig) -> int:
     except InputError as exc:
         raise UsageError(str(exc)) from None
     failures = 0
-    with atomic_output(cfg.out) as out:
+    with atomic_write(cfg.out) as out:
         progress = tqdm(records, desc="evaluate", unit="genome", disable=None, file=sys.stderr)
         for index, (line, record) in enumerate(progress):
             try:

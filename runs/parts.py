@@ -19,6 +19,8 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..fileio import atomic_write_text
+
 MANIFEST = "_manifest.json"  # leading underscore: pyarrow datasets skip it
 
 
@@ -45,7 +47,7 @@ class PartWriter:
                 )
             return self
         self.directory.mkdir(parents=True, exist_ok=True)
-        _atomic_write_text(
+        atomic_write_text(
             manifest,
             json.dumps({"fingerprint": self.key, "settings": self.settings}, indent=2, default=str),
         )
@@ -71,7 +73,7 @@ class PartWriter:
     def finish(self, **summary: Any) -> None:
         manifest = self.directory / MANIFEST
         data = json.loads(manifest.read_text()) | {"complete": True, **summary}
-        _atomic_write_text(manifest, json.dumps(data, indent=2, default=str))
+        atomic_write_text(manifest, json.dumps(data, indent=2, default=str))
 
 
 def read_manifest(directory: str | Path) -> dict[str, Any]:
@@ -91,10 +93,3 @@ def read_parts(directory: str | Path, columns: list[str] | None = None):
     return pd.concat(
         [pq.read_table(p, columns=columns).to_pandas() for p in parts], ignore_index=True
     )
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)

@@ -8,10 +8,6 @@ becomes an error record in place and the rest still run.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -71,24 +67,6 @@ def genome_of(record: dict[str, Any] | Exception) -> Genome:
 
 def error_record(line: int, error: Exception) -> dict[str, Any]:
     return {"line": line, "error": str(error)}
-
-
-@contextmanager
-def atomic_output(path: str | Path) -> Iterator[TextIO]:
-    """Write ``path`` through a temporary file renamed into place only on success, so an
-    interrupted or failed run never leaves a half-written or clobbered output."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_jsonl_line(fh: TextIO, record: dict[str, Any]) -> None:

@@ -1,4 +1,4 @@
-"""``morphoplast sweep experiment=NAME``: a pool's networks over a plasticity grid.
+"""``morphoplast sweep study=NAME``: a pool's networks over a plasticity grid.
 
 A sweep is the evaluator run on a "population" of (network, eta, lambda) points: for every
 network of the filtered pool, every switch step and every grid point, the episodes on the

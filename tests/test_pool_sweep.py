@@ -122,7 +122,7 @@ def test_random_rnn_control_pool(pool_dir, tmp_path):
 
 
 SMALL_SWEEP = [
-    "experiment=primary",
+    "study=primary",
     "executor=serial",
     "chunk=1",
     "filter.per_stratum=2",
@@ -268,7 +268,7 @@ def test_sweep_reproduces_the_golden_nonstationary_rows(golden_pool, tmp_path, v
         main(
             [
                 "sweep",
-                f"experiment={name}",
+                f"study={name}",
                 "filter.strata=null",
                 f"pool={pool}",
                 f"out={tmp_path / 'sweep'}",
