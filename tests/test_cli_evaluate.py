@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 from golden import load_golden
-
 from morphoplast.development import Genome, grow_network, random_genome
 from morphoplast.envs.physics import make_env
 from morphoplast.evaluation.evaluator import Points
