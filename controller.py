@@ -1,79 +1,110 @@
-"""Bit-exact compiled controller step: ``x <- tanh(W @ x)`` in float32 (spec sections 3, 8).
+"""Bit-exact compiled controller: ``x <- tanh(W @ x)`` as the reference computes it
+(spec sections 3, 8).
 
-The reference does each thinking iteration in plain NumPy float32. Its two
-ingredients are reproduced bit for bit from the sparse edge list:
+What the published reference computes in each thinking iteration (established
+against ../shared/golden, see tests/test_controller.py):
 
-* ``tanh_f32`` ports NumPy's SIMD float32 tanh (numpy 2.4.6,
-  loops_hyperbolic.dispatch.cpp.src, ``simd_tanh_f32``: SVML-derived table of
-  32 intervals, degree-6 polynomial evaluated with fused multiply-adds). It
-  uses a real single-rounding ``llvm.fma.f32`` (``fma_f32``), not float64
-  emulation.
-* The sum ``W @ x``: the OpenBLAS accumulation order numpy's ``W @ x`` runs
-  (controller_blas.py says where each term lands), which depends on the memory
-  order of W: ``sgemv_n`` for a Fortran-ordered W, ``sgemv_t`` for a
-  C-ordered one. ``REFERENCE_W_ORDER = "F"``: only that reproduces every
-  published CartPole reward (one network of 400 differs under "C"; see
-  tests/test_controller.py). For networks with N >= 256 and E < 16 N the
-  reference sums sequentially instead, over a neuron's incoming edges in
-  ascending presynaptic index (``uses_sequential_sum``).
+* the sum ``W @ x``: NumPy float32 ``W @ x`` with W **C-ordered**, i.e.
+  OpenBLAS ``sgemv_t`` (SkylakeX kernels; controller_blas.py says where each
+  term lands); for networks with N >= 256 and E < 16 N a sequential float32
+  sum over a neuron's incoming edges in ascending presynaptic index
+  (``uses_sequential_sum``);
+* ``tanh`` in float64, rounded once to float32:
+  ``np.float32(math.tanh(np.float64(s)))`` (glibc's tanh), NOT NumPy's
+  float32 SIMD tanh. C order with this tanh reproduces every golden episode;
+  F order, or NumPy's float32 tanh, each break some.
 
-Usage (plan once per network, then many steps)::
+Nothing here depends on this machine's NumPy: the sum is emulated from the
+edge list with exact single-rounding ``llvm.fma`` where OpenBLAS fuses, and
+``tanh_reference`` is exact by construction (see its docstring). Only the
+plain NumPy version used by the gymnasium oracle (``matvec_tanh_numpy``)
+relies on this machine's NumPy/OpenBLAS, which ``check_numpy_matches_reference``
+verifies.
 
-    plan = prepare_matvec(n, post, pre)    # Python, once per network
-    w = w_caller[plan.edge_order]          # weights in plan order
-    matvec_tanh(plan, w, x, out)           # njit; callable from njit code
+Two forms of the same computation:
 
-``prepare_matvec`` returns a ``MatvecPlan`` NamedTuple (same numba type for
-every network). The kernels only read two of its arrays, ``code`` (uint32,
-the whole plan flattened) and ``work`` (float32 scratch); hot loops can unpack
-them once and call ``matvec_tanh_raw(code, work, w, x, out)``, which saves
-the ~50 ns per call numba spends reference-counting fields taken out of a
-tuple. ``work`` is overwritten by every call: one plan must not be used by two
-threads at once. ``plan.post`` / ``plan.pre`` give the edges in plan order
-(for the plasticity trace ``h += out[post] * x_old[pre]``). ``out`` must not
-alias ``x``.
+* one state vector at a time (the plain compiled form, used by tests and as the
+  reference for the batched form)::
 
-At import a self-check refuses (``ControllerPlatformError``) a CPU without
-AVX-512/FMA and compares ``tanh_f32``, ``tanh_inplace`` and the product against
-NumPy on this machine: on other CPUs NumPy and OpenBLAS run other kernels
-whose bits this module does not reproduce.
+      plan = prepare_matvec(n, post, pre)    # Python, once per network
+      w = w_caller[plan.edge_order]          # weights in plan order
+      matvec_tanh(plan, w, x, out)           # njit; callable from njit code
+
+  ``plan.code`` (uint32) is the whole product flattened; ``plan.work`` is
+  float32 scratch, overwritten by every call (one plan per thread). Hot loops
+  can call ``matvec_tanh_raw(code, work, w, x, out)`` to spare numba's
+  reference counting of tuple fields. ``out`` must not alias ``x``.
+
+* ``LANES`` = 16 independent state vectors in lockstep (the evaluator's form):
+  data laid out ``[row, lane]`` so that every edge and neuron operation is one
+  16-wide vector instruction over the lanes, each lane doing exactly the
+  operations of the one-vector form (so the results are the same bits)::
+
+      prog = prepare_lanes(plan)               # Python, once per network
+      lanes_iteration(prog.ops, prog.meta, W, wo, X, xo, Y, yo)
+
+  See ``prepare_lanes`` for the layout.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+from functools import lru_cache
 from typing import NamedTuple
 
+import llvmlite.binding as llvm
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
+from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
-from .controller_blas import MAX_DENSE_N, N_LANES, sgemv_n_table, sgemv_t_table
+from .controller_blas import MAX_DENSE_N, N_LANES, sgemv_t_table
 
 __all__ = [
+    "LANES",
     "REFERENCE_W_ORDER",
-    "ControllerPlatformError",
+    "LaneProgram",
     "MatvecPlan",
+    "NumpyMismatchError",
+    "check_numpy_matches_reference",
     "dense_weights",
     "fma_f32",
+    "lanes_flags",
+    "lanes_iteration",
+    "lanes_muladd",
+    "lanes_muladd_exact",
+    "lanes_muladd_small",
+    "lanes_row_flags",
+    "lanes_tanh",
     "matvec_f32",
     "matvec_f32_raw",
     "matvec_numpy",
     "matvec_tanh",
     "matvec_tanh_numpy",
     "matvec_tanh_raw",
+    "prepare_lanes",
     "prepare_matvec",
-    "tanh_f32",
     "tanh_inplace",
+    "tanh_numpy",
+    "tanh_reference",
     "uses_sequential_sum",
 ]
 
 F32 = np.float32
+_JIT = {"cache": True, "error_model": "numpy"}
+
+# Memory order of the reference's dense W: C (numpy's ``W @ x`` then runs
+# OpenBLAS sgemv_t). Only C order with float64 tanh reproduces every golden
+# episode (tests/test_controller.py); the F-order (sgemv_n) emulation was
+# removed with the float32 SIMD tanh it had been paired with.
+REFERENCE_W_ORDER = "C"
 
 
 # --------------------------------------------------------------------------
-# LLVM intrinsics: exact float32 fma and float32 <-> int32 bit casts
+# LLVM intrinsics: exact fma, bit casts, glibc tanh
 # --------------------------------------------------------------------------
 
 
@@ -92,215 +123,418 @@ def fma_f32(typingctx, a, b, c):
     return sig, codegen
 
 
+def _bitcast(src, dst, name):
+    @intrinsic
+    def cast(typingctx, x):
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], context.get_value_type(dst))
+
+        return dst(src), codegen
+
+    cast.__name__ = name
+    return cast
+
+
+_f32_bits = _bitcast(types.float32, types.int32, "_f32_bits")
+_bits_f32 = _bitcast(types.int32, types.float32, "_bits_f32")
+_f64_bits = _bitcast(types.float64, types.int64, "_f64_bits")
+_bits_f64 = _bitcast(types.int64, types.float64, "_bits_f64")
+
+# glibc's tanh under a private symbol: ``math.tanh`` in numba is the same
+# libm function today, but LLVM may constant-fold or (with SVML) vectorise a
+# call it recognises; a call to an unknown symbol is always the real thing.
+_LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
+_TANH_SYMBOL = "morphoplast_libm_tanh"
+llvm.add_symbol(_TANH_SYMBOL, ctypes.cast(_LIBM.tanh, ctypes.c_void_p).value)
+
+
 @intrinsic
-def _f32_bits(typingctx, x):
-    sig = types.int32(types.float32)
-
+def _libm_tanh(typingctx, x):
     def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.IntType(32))
+        d = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d]), _TANH_SYMBOL)
+        return builder.call(fn, args)
 
-    return sig, codegen
-
-
-@intrinsic
-def _bits_f32(typingctx, x):
-    sig = types.float32(types.int32)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.FloatType())
-
-    return sig, codegen
+    return types.float64(types.float64), codegen
 
 
 # --------------------------------------------------------------------------
-# tanh: port of numpy's simd_tanh_f32 (HWY_NATIVE_FMA && NPY_SIMD_F32 path)
+# tanh: float32(glibc tanh(float64(x))), exact and fast
 # --------------------------------------------------------------------------
+#
+# Rounding a double y to float32 gives the reference's bits whenever y is
+# closer to tanh(x) than tanh(x) is to a float32 rounding midpoint (a point
+# halfway between two float32 neighbours): then y, glibc's tanh(x) (within
+# ~1 double ulp) and the exact value all round the same way. So each range
+# below computes a cheap approximation with a known error bound, checks that
+# it is not within that bound of a midpoint, and otherwise ("suspect", a few
+# in a million) calls glibc. The ranges, by |x|:
+#
+#   [0, 2^-13)     the result is x itself: tanh(x) = x (1 - x^2/3 + ...) is
+#                  within x^3/3 < ulp(x)/4 below x (checked exhaustively).
+#   [2^-13, 2^-4)  float32 arithmetic: tanh(x) = x + corr, corr = x^3 c(x^2)
+#                  (odd Taylor series to x^9, truncation < 1e-14 relative).
+#                  |corr| < x/768, so its float32 rounding errors (< 2^-20
+#                  |corr|) are tiny against ulp(x); s = fl(x + corr) and the
+#                  exact remainder r = (x + corr) - s (Fast2Sum) tell how far
+#                  x + corr is from the midpoint next to s. Vectorises at 16
+#                  float32 lanes; the controller's states live almost all here
+#                  or below.
+#   [2^-4, 9.1)    float64: tanh(a) = (1 - t) / (1 + t), t = exp(-2a) by range
+#                  reduction and a degree-12 Taylor polynomial (< 40 double
+#                  ulps in all); checked against midpoints on the double's
+#                  bits (float32 rounding drops its low 29 mantissa bits).
+#   [9.1, inf]     +-1: tanh(9.1) > 1 - 2^-25, the midpoint below 1.
+#   NaN            glibc.
 
-# lut32x8 of simd_tanh_f32, one row per coefficient: b, c0, c1, ..., c6.
-# Interval k covers |x| in [b_k, b_{k+1}); the polynomial is in y = |x| - b_k.
-_TANH_LUT_HEX = """
-b:
-    00000000 3d700000 3d900000 3db00000 3dd00000 3df00000 3e100000 3e300000
-    3e500000 3e700000 3e900000 3eb00000 3ed00000 3ef00000 3f100000 3f300000
-    3f500000 3f700000 3f900000 3fb00000 3fd00000 3ff00000 40100000 40300000
-    40500000 40700000 40900000 40b00000 40d00000 40f00000 41100000 00000000
-c0:
-    00000000 3d6fb9c9 3d8fc35f 3daf9169 3dcf49ab 3deee849 3e0f0ee8 3e2e4984
-    3e4d2f8e 3e6bb32e 3e8c51cd 3ea96163 3ec543f1 3edfd735 3f028438 3f18abf0
-    3f2bc480 3f3bec1c 3f4f2e5b 3f613c53 3f6ce37d 3f743c4f 3f7a5feb 3f7dea85
-    3f7f3b3d 3f7fb78c 3f7fefd4 3f7ffdd0 3f7fffb4 3f7ffff6 3f7fffff 3f800000
-c1:
-    3f800000 3f7f1f84 3f7ebd11 3f7e1e5f 3f7d609f 3f7c842d 3f7b00e5 3f789580
-    3f75b8ad 3f726fd9 3f6cc59b 3f63fb92 3f59ff97 3f4f11d7 3f3d7573 3f24f360
-    3f0cbfe7 3eec1a69 3eb0a801 3e6753a2 3e132f1a 3db7e7d3 3d320845 3c84d3d4
-    3bc477b7 3b10d3da 3a01601e 388c1a3b 3717b0da 35a43bce 338306c6 00000000
-c2:
-    b0343c7b bd6ee69d bd8f0da7 bdae477d bdcd2a1f bdeba80d be0c443b be293cf3
-    be44f282 be5f3651 be81c7c0 be96d7ca bea7fb8e beb50e9e bec12efe bec4be92
-    bebce070 bead510e be8ef7d6 be4b8704 be083237 bdaf7449 bd2e1ec4 bc83bf06
-    bbc3e0b5 bb10aadc ba0157db b88c18f2 b717b096 b5a43bae b383012c 00000000
-c3:
-    beaaaaa5 beab0612 bea7f01f bea4e120 bea387b7 bea15962 be9d57f7 be976b5a
-    be90230d be880dff be7479b3 be4c3d88 be212482 bdeb8cba bd5e78ad 3c6b5e6e
-    3d839143 3dc21ee1 3de347af 3dcbec96 3d99ef2d 3d542ea1 3cdde701 3c2cca67
-    3b81cb27 3ac073a1 39ac3032 383a94d9 36ca081d 355abd4c 332b3cb6 00000000
-c4:
-    b76dd6b9 be1c276d 3c1dcf2f 3dc1a78d 3d96f985 3da2b61b 3dc13397 3dd2f670
-    3df48a0a 3e06c5a8 3e1a3aba 3e27c405 3e2e78d0 3e2c3e44 3e1d3097 3df4a8f4
-    3da38508 3d31416a 3b562657 bcaeeac9 bcce9419 bcaaeac4 bc49e7d0 bba71ddd
-    bb003b0e ba3f9a05 b92c08a7 b7ba9232 b64a0b0f b4dac169 b2ab78ac 00000000
-c5:
-    3e0910e9 43761143 4165ecdc c190f756 c08c097d c02ba813 bf7f6bda 3f2b1dc0
-    3ece105d 3f426a94 badb0dc4 3da43b17 bd51ab88 bcaea23d bd3b6d8d bd6caaad
-    bd795bed bd5fddda bd038f3b bc1cad63 3abb4766 3b95f10b 3b825873 3afaea66
-    3a49f878 39996bf3 388f3e6c 371bb0e3 35a8a5e6 34369b17 322487b0 00000000
-c6:
-    bc0e2f66 460bda12 43d638ef c3e11c3e c2baa4e9 c249da2d c1859b82 40dd5b57
-    40494640 40c730a8 bf0f160e 3e30e76f bea81387 bdb26a1c bd351e57 bb4c01a0
-    3c1d7bfb 3c722cd1 3c973f1c 3c33a31b 3b862ef4 3a27b3d0 ba3b5907 ba0efc22
-    b97f9f0f b8c8af50 b7bdddfb b64f2950 b4e085b1 b3731dfa b15a1f04 00000000
-"""
-_TANH_LUT_BITS = np.array(
-    [int(t, 16) for t in _TANH_LUT_HEX.split() if not t.endswith(":")], dtype=np.uint32
-).reshape(8, 32)
-_TANH_LUT = _TANH_LUT_BITS.view(np.float32)  # (8, 32): b, c0..c6
+_IDENT_BITS = np.int32(0x39000000)  # 2^-13
+_SMALL_BITS = np.int32(0x3D800000)  # 2^-4
+_SAT_BITS = np.int32(0x4111999A)  # float32(9.1)
+_ABS = np.int32(0x7FFFFFFF)
+_SIGN = np.int32(-0x80000000)
+_EXP = np.int32(0x7F800000)
+_MANT = np.int32(0x007FFFFF)
+_TWO24 = np.int32(24 << 23)  # subtracting it from the exponent field divides by 2^24
+
+# odd Taylor series of tanh: x + x^3 (C3 + x^2 (C5 + x^2 (C7 + x^2 C9)))
+_C3, _C5, _C7, _C9 = -1.0 / 3.0, 2.0 / 15.0, -17.0 / 315.0, 62.0 / 2835.0
+_C3F, _C5F, _C7F, _C9F = F32(_C3), F32(_C5), F32(_C7), F32(_C9)
+# corr's float32 evaluation error is < 7 roundings of 2^-24 relative, < 2^-20
+# |corr| with margin; the series truncation (< 1e-14 x) and glibc's error are
+# covered by 2^-44 |x| (ulp(x) / 2 is at least 2^-25 |x|).
+_CORR_ERR = F32(2.0**-20)
+_ABS_ERR = F32(2.0**-44)
+
+# exp(-2a): fdlibm's split of ln 2 (LN2_HI has 32 trailing zero bits, so
+# k * LN2_HI is exact), round-to-integer by adding 1.5 * 2^52.
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_ROUND = 6755399441055744.0
+_E = tuple(1.0 / np.prod(np.arange(1, k + 1, dtype=np.float64)) for k in range(13))
+_E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12 = _E[2:]
+_LOW29 = np.int64((1 << 29) - 1)
+_MID29 = np.int64(1 << 28)
+_SLACK = np.int64(1024)  # double ulps: > 25x the error bound above
 
 
-@njit(cache=True, inline="always")
-def tanh_f32(x):
-    """np.tanh on a float32 scalar, bit for bit (numpy's simd_tanh_f32, one lane)."""
-    ix = _f32_bits(x)
-    # Interval index from the exponent and top 2 mantissa bits of |x|:
-    # clamp((bits & 0x7fe00000) - 0x3d400000, 0, 0x3e00000) >> 21.
-    ndnan = ix & np.int32(0x7FE00000)
-    k = ndnan - np.int32(0x3D400000)
-    if k < 0:
-        k = np.int32(0)
-    if k > np.int32(0x3E00000):
-        k = np.int32(0x3E00000)
-    k = k >> 21
-    lut = _TANH_LUT
-    y = abs(x) - lut[0, k]
-    r = fma_f32(lut[7, k], y, lut[6, k])
-    r = fma_f32(r, y, lut[5, k])
-    r = fma_f32(r, y, lut[4, k])
-    r = fma_f32(r, y, lut[3, k])
-    r = fma_f32(r, y, lut[2, k])
-    r = fma_f32(r, y, lut[1, k])
-    if ndnan > np.int32(0x7F000000):  # |x| >= 2^127, inf (and nan): 1.0
-        r = F32(1.0)
-    r = _bits_f32(_f32_bits(r) | (ix & np.int32(-0x80000000)))  # copy the sign of x
-    if x != x:
-        r = _bits_f32(np.int32(0x7FC00000))  # NPY_NAN
-    return r
+@njit(inline="always", **_JIT)
+def _tanh_small(x):
+    """(fl32 result, suspect) for 2^-13 <= |x| < 2^-4; see the range notes."""
+    x2 = x * x
+    c = _C9F * x2 + _C7F
+    c = c * x2 + _C5F
+    c = c * x2 + _C3F
+    corr = x * (x2 * c)
+    s = x + corr
+    r = corr - (s - x)  # x + corr == s + r exactly (Fast2Sum: |x| > |corr|)
+    sb = _f32_bits(s)
+    half_ulp = _bits_f32((sb & _EXP) - _TWO24)
+    bound = abs(corr) * _CORR_ERR + abs(x) * _ABS_ERR
+    # s a power of two: the gap below it is half as wide; just call it suspect
+    suspect = abs(abs(r) - half_ulp) <= bound or (sb & _MANT) == 0
+    return s, suspect
+
+
+@njit(inline="always", **_JIT)
+def _tanh_mid(a):
+    """(tanh(a) as a double, suspect) for 2^-4 <= a < 9.1; see the range notes."""
+    z = -2.0 * a
+    kd = z * _INV_LN2 + _ROUND
+    k = _f64_bits(kd)  # the low bits hold round(z / ln 2)
+    kd = kd - _ROUND
+    r = (z - kd * _LN2_HI) - kd * _LN2_LO
+    p = _E12 * r + _E11
+    p = p * r + _E10
+    p = p * r + _E9
+    p = p * r + _E8
+    p = p * r + _E7
+    p = p * r + _E6
+    p = p * r + _E5
+    p = p * r + _E4
+    p = p * r + _E3
+    p = p * r + _E2
+    p = p * r + 1.0
+    p = p * r + 1.0
+    t = p * _bits_f64((k + 1023) << 52)  # exp(r) * 2^k
+    y = (1.0 - t) / (1.0 + t)
+    return y, abs((_f64_bits(y) & _LOW29) - _MID29) <= _SLACK
+
+
+@njit(**_JIT)
+def tanh_reference(x):
+    """``np.float32(math.tanh(np.float64(x)))`` for a float32 x, bit for bit (glibc's tanh)."""
+    ax = _f32_bits(x) & _ABS
+    if ax < _IDENT_BITS:
+        return x
+    if ax < _SMALL_BITS:
+        s, suspect = _tanh_small(x)
+        if not suspect:
+            return s
+    elif ax < _SAT_BITS:
+        y, suspect = _tanh_mid(abs(np.float64(x)))
+        if not suspect:
+            return _bits_f32(_f32_bits(F32(y)) | (_f32_bits(x) & _SIGN))
+    elif ax <= _EXP:  # up to inf
+        return _bits_f32(np.int32(0x3F800000) | (_f32_bits(x) & _SIGN))
+    return F32(_libm_tanh(np.float64(x)))
+
+
+LANES = 16  # lockstep width: one 512-bit register of float32
+_LANE_SHIFT = 4  # row offset -> row: offset >> _LANE_SHIFT
+_VF = ir.VectorType(ir.FloatType(), LANES)
+_VI = ir.VectorType(ir.IntType(32), LANES)
+
+
+def _splat(vty, value):
+    return ir.Constant(vty, [value] * vty.count)
+
+
+def _vf(value):
+    return _splat(_VF, float(F32(value)))
+
+
+def _vi(value):
+    return _splat(_VI, int(value))
+
+
+def _vfabs(builder, v):
+    fn = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(_VF, [_VF]), f"llvm.fabs.v{LANES}f32"
+    )
+    return builder.call(fn, [v])
+
+
+def _check_lane_arrays(*arrays):
+    for a in arrays:
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float32):
+            raise TypingError(f"lane kernels take 1-D float32 arrays, got {a}")
+
+
+def _lane_ptr(context, builder, aryty, ary, offset):
+    """Pointer to the LANES floats ``ary[offset : offset + LANES]`` (no bounds check)."""
+    data = context.make_array(aryty)(context, builder, value=ary).data
+    return builder.bitcast(builder.gep(data, [offset]), _VF.as_pointer())
 
 
 @intrinsic
-def _tanh_blocks16(typingctx, arr, nblocks):
-    """arr[:16 nblocks] = np.tanh(arr[:16 nblocks]) in place, 16 lanes at a time (AVX-512).
+def lanes_tanh(typingctx, a, offset):
+    """a[offset : offset + LANES] = tanh_reference(...) in place, except "suspect" lanes.
 
-    The same operations as ``tanh_f32`` on <16 x float> vectors; the table
-    lookups are ``vpermi2var.ps.512`` over the 32-entry rows, as numpy's own
-    AVX-512 build does (``TwoTablesLookupLanes``) -- much cheaper than the
-    gathers LLVM would emit for the scalar code.
+    Returns a bit mask: bit j (j < LANES) = lane j could not be settled (NaN, or too
+    near a rounding midpoint: a few in a million) and is left unchanged for the
+    caller to finish with ``tanh_reference``; bits ``TINY``, ``VERY_TINY`` and
+    ``SUBNORMAL`` describe the results (see ``lanes_flags``). Each lane does the
+    arithmetic of its range in ``tanh_reference`` (``_tanh_small`` in float32,
+    subnormal-free: lanes below 2^-13 compute on 0 and keep x, their result;
+    ``_tanh_mid`` in float64, only when some lane needs it).
     """
-    sig = types.void(arr, types.intp)
+    _check_lane_arrays(a)
+    sig = types.int64(a, types.intp)
 
     def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, value=args[0]).data
-        f32, i32 = ir.FloatType(), ir.IntType(32)
-        vf, vi = ir.VectorType(f32, 16), ir.VectorType(i32, 16)
-        mod = builder.module
-        permute = cgutils.get_or_insert_function(
-            mod, ir.FunctionType(vf, [vf, vi, vf]), "llvm.x86.avx512.vpermi2var.ps.512"
+        b = builder
+        i64, mask_ty = ir.IntType(64), ir.IntType(LANES)
+        ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
+        x0 = b.load(ptr, align=4)
+        ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
+        flags = _magnitude_flags(b, ax)  # tiny inputs are their own results
+        tiny = b.icmp_unsigned("<", ax, _vi(_IDENT_BITS))
+        # Rows whose lanes are all below 2^-13 (common: a neuron far from the inputs
+        # is tiny in every episode) keep x as it is: skip the arithmetic.
+        all_tiny = b.icmp_unsigned(
+            "==", b.bitcast(tiny, mask_ty), ir.Constant(mask_ty, (1 << LANES) - 1)
         )
-        fma = cgutils.get_or_insert_function(
-            mod, ir.FunctionType(vf, [vf, vf, vf]), "llvm.fma.v16f32"
-        )
+        entry = b.block
+        work = b.append_basic_block("tanh_lanes_work")
+        mid = b.append_basic_block("tanh_lanes_mid")
+        join = b.append_basic_block("tanh_lanes_join")
+        done = b.append_basic_block("tanh_lanes_done")
+        b.cbranch(all_tiny, done, work)
 
-        def splat(v):
-            return ir.Constant(vi, [v] * 16)
+        # [2^-13, 2^-4): _tanh_small on every lane
+        b.position_at_end(work)
+        big = b.icmp_unsigned(">=", ax, _vi(_SMALL_BITS))  # also inf and NaN
+        x = b.select(b.or_(tiny, big), _vf(0.0), x0)
+        x2 = b.fmul(x, x)
+        c = b.fadd(b.fmul(_vf(_C9F), x2), _vf(_C7F))
+        c = b.fadd(b.fmul(c, x2), _vf(_C5F))
+        c = b.fadd(b.fmul(c, x2), _vf(_C3F))
+        corr = b.fmul(x, b.fmul(x2, c))
+        s = b.fadd(x, corr)
+        r = b.fsub(corr, b.fsub(s, x))
+        sb = b.bitcast(s, _VI)
+        half_ulp = b.bitcast(b.sub(b.and_(sb, _vi(_EXP)), _vi(_TWO24)), _VF)
+        bound = b.fadd(b.fmul(_vfabs(b, corr), _vf(_CORR_ERR)), b.fmul(_vfabs(b, x), _vf(_ABS_ERR)))
+        near = b.fcmp_ordered("<=", _vfabs(b, b.fsub(_vfabs(b, r), half_ulp)), bound)
+        pow2 = b.icmp_unsigned("==", b.and_(sb, _vi(_MANT)), _vi(0))
+        small_suspect = b.and_(b.or_(near, pow2), b.not_(b.or_(tiny, big)))
+        # the float64 range only if some lane is in [2^-4, 9.1) or NaN (saturated
+        # lanes, common in strongly driven networks, just take +-1 below)
+        sat = b.and_(big, b.icmp_unsigned(">=", ax, _vi(_SAT_BITS)))
+        needs_mid = b.xor(big, b.and_(sat, b.icmp_unsigned("<=", ax, _vi(_EXP))))
+        any_mid = b.icmp_unsigned("!=", b.bitcast(needs_mid, mask_ty), ir.Constant(mask_ty, 0))
+        one = b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
+        work_end = b.block
+        b.cbranch(any_mid, mid, join)
 
-        tables = [
-            (
-                builder.bitcast(ir.Constant(vi, [int(b) for b in row[:16]]), vf),
-                builder.bitcast(ir.Constant(vi, [int(b) for b in row[16:]]), vf),
-            )
-            for row in _TANH_LUT_BITS
-        ]
-        base = builder.bitcast(data, vf.as_pointer())
-        with cgutils.for_range(builder, args[1]) as loop:
-            ptr = builder.gep(base, [loop.index])
-            x = builder.load(ptr, align=4)
-            ix = builder.bitcast(x, vi)
-            ndnan = builder.and_(ix, splat(0x7FE00000))
-            k = builder.sub(ndnan, splat(0x3D400000))
-            k = builder.select(builder.icmp_signed("<", k, splat(0)), splat(0), k)
-            k = builder.select(builder.icmp_signed(">", k, splat(0x3E00000)), splat(0x3E00000), k)
-            k = builder.lshr(k, splat(21))
-            c = [builder.call(permute, [lo, k, hi]) for lo, hi in tables]  # b, c0..c6
-            y = builder.fsub(builder.bitcast(builder.and_(ix, splat(0x7FFFFFFF)), vf), c[0])
-            r = builder.call(fma, [c[7], y, c[6]])
-            for m in (5, 4, 3, 2, 1):
-                r = builder.call(fma, [r, y, c[m]])
-            huge = builder.icmp_signed(">", ndnan, splat(0x7F000000))
-            r = builder.select(huge, ir.Constant(vf, [1.0] * 16), r)
-            ri = builder.or_(builder.bitcast(r, vi), builder.and_(ix, splat(-0x80000000)))
-            ri = builder.select(builder.fcmp_unordered("uno", x, x), splat(0x7FC00000), ri)
-            builder.store(builder.bitcast(ri, vf), ptr, align=4)
-        return context.get_dummy_value()
+        # [2^-4, inf] and NaN: _tanh_mid in float64, +-1 from 9.1 on, NaN suspect
+        b.position_at_end(mid)
+        mid_y, mid_suspect = _emit_tanh_mid(b, x0, ax)
+        mid_end = b.block
+        b.branch(join)
+
+        b.position_at_end(join)
+        big_y = b.phi(_VF)
+        big_y.add_incoming(one, work_end)  # every big lane saturated (or none)
+        big_y.add_incoming(mid_y, mid_end)
+        big_suspect = b.phi(mid_suspect.type)
+        big_suspect.add_incoming(ir.Constant(mid_suspect.type, [0] * LANES), work_end)
+        big_suspect.add_incoming(mid_suspect, mid_end)
+        took_mid = b.phi(i64)  # for profiling: which ranges were computed
+        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_SMALL), work_end)
+        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_SMALL | _COMPUTED_MID), mid_end)
+        suspect = b.or_(small_suspect, b.and_(big, big_suspect))
+        y = b.select(big, big_y, s)
+        b.store(b.select(b.or_(tiny, suspect), x0, y), ptr, align=4)
+        mask = b.or_(b.zext(b.bitcast(suspect, mask_ty), i64), took_mid)
+        join_end = b.block
+        b.branch(done)
+
+        b.position_at_end(done)
+        result = b.phi(i64)
+        result.add_incoming(ir.Constant(i64, 0), entry)
+        result.add_incoming(mask, join_end)
+        return b.or_(result, flags)
 
     return sig, codegen
 
 
-@njit(cache=True)
+def _emit_tanh_mid(b, x0, ax):
+    """(float32 results, suspect mask) of the lanes with |x| >= 2^-4: ``_tanh_mid`` on
+    a clamped to [2^-4, 9.1] (other lanes compute garbage), +-1 from 9.1 to inf,
+    NaN suspect."""
+    vl = ir.VectorType(ir.IntType(64), LANES)
+
+    def cd(v):
+        return _splat(_VD, float(v))
+
+    def cl(v):
+        return _splat(vl, int(v))
+
+    a = b.fpext(b.bitcast(ax, _VF), _VD)
+    a = b.select(b.fcmp_ordered("<", a, cd(2.0**-4)), cd(2.0**-4), a)
+    a = b.select(b.fcmp_ordered(">", a, cd(9.1)), cd(9.1), a)
+    z = b.fmul(cd(-2.0), a)
+    kd = b.fadd(b.fmul(z, cd(_INV_LN2)), cd(_ROUND))
+    k = b.bitcast(kd, vl)
+    kd = b.fsub(kd, cd(_ROUND))
+    r = b.fsub(b.fsub(z, b.fmul(kd, cd(_LN2_HI))), b.fmul(kd, cd(_LN2_LO)))
+    p = b.fadd(b.fmul(cd(_E12), r), cd(_E11))
+    for coef in (_E10, _E9, _E8, _E7, _E6, _E5, _E4, _E3, _E2, 1.0, 1.0):
+        p = b.fadd(b.fmul(p, r), cd(coef))
+    t = b.fmul(p, b.bitcast(b.shl(b.add(k, cl(1023)), cl(52)), _VD))
+    y = b.fdiv(b.fsub(cd(1.0), t), b.fadd(cd(1.0), t))
+    low = b.sub(b.and_(b.bitcast(y, vl), cl(_LOW29)), cl(_MID29))
+    near = b.icmp_signed(
+        "<=", b.select(b.icmp_signed("<", low, cl(0)), b.neg(low), low), cl(_SLACK)
+    )
+    sat = b.icmp_unsigned(">=", ax, _vi(_SAT_BITS))
+    nan = b.icmp_unsigned(">", ax, _vi(_EXP))
+    f = b.bitcast(b.select(sat, _vf(1.0), b.fptrunc(y, _VF)), _VI)
+    f = b.bitcast(b.or_(f, b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)  # x's sign
+    suspect = b.or_(b.and_(near, b.not_(sat)), nan)
+    return f, suspect
+
+
+# Magnitude flags of a row, for choosing how to multiply by it (see ``_emit_mul_small``):
+# TINY: some lane has 0 < |v| < 2^-63, so a product of two such rows can be subnormal;
+# VERY_TINY: some lane has 0 < |v| < 2^-100, so even a product with a weight of
+# magnitude >= 2^-26 can be; SUBNORMAL: some lane is subnormal. (Bits 16.. of the
+# lanes_tanh / lanes_flags results; ``lanes_row_flags`` stores them shifted to 1, 2, 4.)
+TINY = 1 << 16
+VERY_TINY = 1 << 17
+SUBNORMAL = 1 << 18
+_COMPUTED_SMALL = 1 << 19  # (lanes_tanh: which ranges it computed, for profiling)
+_COMPUTED_MID = 1 << 20
+SUSPECTS = (1 << LANES) - 1
+
+
+def _magnitude_flags(b, ax):
+    """TINY | VERY_TINY | SUBNORMAL bits (as i64) of a row, from its lanes' |bits| ``ax``."""
+    i64 = ir.IntType(64)
+    nonzero = b.icmp_unsigned("!=", ax, _vi(0))
+    out = ir.Constant(i64, 0)
+    for bit, bound in ((TINY, 2.0**-63), (VERY_TINY, 2.0**-100), (SUBNORMAL, 2.0**-126)):
+        below = b.and_(nonzero, b.icmp_unsigned("<", ax, _vi(int(F32(bound).view(np.uint32)))))
+        anyb = b.icmp_unsigned(
+            "!=", b.bitcast(below, ir.IntType(LANES)), ir.Constant(ir.IntType(LANES), 0)
+        )
+        out = b.or_(out, b.select(anyb, ir.Constant(i64, bit), ir.Constant(i64, 0)))
+    return out
+
+
+@intrinsic
+def lanes_flags(typingctx, a, offset):
+    """The ``TINY`` / ``VERY_TINY`` / ``SUBNORMAL`` bits of the row a[offset : offset + LANES]."""
+    _check_lane_arrays(a)
+
+    def codegen(context, builder, signature, args):
+        ptr = _lane_ptr(context, builder, signature.args[0], args[0], args[1])
+        ax = builder.and_(builder.bitcast(builder.load(ptr, align=4), _VI), _vi(_ABS))
+        return _magnitude_flags(builder, ax)
+
+    return types.int64(a, types.intp), codegen
+
+
+@njit(inline="always", **_JIT)
+def _finish_lanes(a, offset, mask):
+    """Settle the lanes ``lanes_tanh`` left (bit j of mask = a[offset + j])."""
+    for j in range(LANES):
+        if (mask >> j) & 1:
+            a[offset + j] = tanh_reference(a[offset + j])
+
+
+@njit(**_JIT)
 def tanh_inplace(a):
-    """a[:] = np.tanh(a) bit for bit (contiguous float32 array)."""
-    nb = a.shape[0] // 16
-    _tanh_blocks16(a, nb)
-    for i in range(16 * nb, a.shape[0]):
-        a[i] = tanh_f32(a[i])
+    """a[:] = tanh_reference(a) (contiguous float32 array), LANES at a time."""
+    n = a.shape[0]
+    full = n - n % LANES
+    for o in range(0, full, LANES):
+        mask = lanes_tanh(a, o) & SUSPECTS
+        if mask:
+            _finish_lanes(a, o, mask)
+    for i in range(full, n):
+        a[i] = tanh_reference(a[i])
 
 
 # --------------------------------------------------------------------------
-# Plans
+# Plans (one state vector)
 # --------------------------------------------------------------------------
 #
 # The kernel reads one flat uint32 "code" array (plus a float32 scratch array)
 # instead of a tuple of arrays: numba increfs/decrefs every array it pulls out
 # of a tuple, which cost more than the whole product for small networks.
-# Unsigned entries also spare the negative-index checks in the hot loops.
 #
 # code layout:
 #   [0:8]          header: mode, N, E, e_fused, e_main, n_extra, 0, 0
 #   [8 : 8+2E]     per plan edge k: (slot_k, pre_k); slot_k is the accumulator
-#                  of the edge: lane * N + post (sgemv_t), 2 * group + lane
-#                  (sgemv_n), the output row post (sequential)
+#                  of the edge: lane * N + post (sgemv_t), the output row post
+#                  (sequential)
 #   [8+2E : ...]   sgemv_t: n_extra tail rows of 6 words (row, first column,
-#                  present-mask, edge of column 0, 1, 2 -- 0 where absent);
-#                  sgemv_n: the row of each of the n_extra (row, column
-#                  group) pairs, in the order their sums are added
+#                  present-mask, edge of column 0, 1, 2 -- 0 where absent)
 
 MODE_SGEMV_T = 0
 MODE_SEQUENTIAL = 1
-MODE_SGEMV_N = 2
 _HEADER = 8
 _H_MODE, _H_N, _H_E, _H_E_FUSED, _H_E_MAIN, _H_N_EXTRA = range(6)
 _TAIL_WIDTH = 6
-
-# Memory order of the reference's dense W, which picks numpy's sgemv kernel
-# (controller_blas.py). "F": the published CartPole rewards (../shared/golden)
-# are reproduced by an F-ordered W on all 400 networks, by a C-ordered one on
-# 399 (network 92896 differs in 2 of 20 episodes). An F-ordered W is what
-# e.g. ``W = A.T`` of an adjacency matrix A[pre, post] gives.
-REFERENCE_W_ORDER = "F"
 
 
 class MatvecPlan(NamedTuple):
     """One network's product plan; kernels take ``code`` and ``work``, the rest is for callers.
 
-    n_neurons, n_edges: sizes. sequential: True = CSR sum, False = BLAS order
-    (``order`` names it: "C" = sgemv_t, "F" = sgemv_n, or "sequential").
+    n_neurons, n_edges: sizes. sequential: True = CSR sum, False = sgemv_t order.
     meta: int64[8], the header of ``code``: mode, N, E, e_fused, e_main, n_extra.
     edge_order: int64[E], plan edge k is the caller's edge edge_order[k], so
         ``w_plan = w_caller[edge_order]``.
@@ -322,9 +556,7 @@ class MatvecPlan(NamedTuple):
     # (No str field: numba types a str in a tuple argument slowly, ~300 us a call.)
     @property
     def order(self) -> str:
-        return {MODE_SGEMV_T: "C", MODE_SGEMV_N: "F", MODE_SEQUENTIAL: "sequential"}[
-            int(self.meta[_H_MODE])
-        ]
+        return "sequential" if self.sequential else "C"
 
 
 def uses_sequential_sum(n_neurons: int, n_edges: int) -> bool:
@@ -349,7 +581,7 @@ def _check_edges(n_neurons, post, pre):
 
 
 def _sgemv_t_plan(n, post, pre):
-    """(order, slots, e_fused, e_main, extra words) for a C-ordered W."""
+    """(order, slots, e_fused, e_main, n_extra, extra words) for a C-ordered W."""
     fused_row, lane_tab, rem_start = sgemv_t_table(n)
     lane = lane_tab[post, pre].astype(np.int64)
     # Kernel groups: 0 = fma lanes, 1 = mul+add lanes, 2 = C tail columns;
@@ -372,42 +604,15 @@ def _sgemv_t_plan(n, post, pre):
     return order, slot, e_fused, e_main, rows.size, tail.ravel()
 
 
-def _sgemv_n_plan(n, post, pre):
-    """(order, slots, e_fused, e_main, extra words) for an F-ordered W."""
-    group_tab, lane_tab = sgemv_n_table(n)
-    group = group_tab[post, pre].astype(np.int64)
-    order = np.argsort((post * n + group) * n + pre)  # row, column group, column
-    post_o, group_o = post[order], group[order]
-    first = np.ones(order.size, dtype=bool)  # first edge of each (row, group)
-    first[1:] = (post_o[1:] != post_o[:-1]) | (group_o[1:] != group_o[:-1])
-    g = np.cumsum(first) - 1  # (row, group) pairs, in row-major order
-    rows = post_o[first]
-    # Number the pairs round-robin over rows (every row's first group, then
-    # every row's second, ...): each row still adds its groups in order, but
-    # consecutive additions hit different rows, so they do not wait on each other.
-    row_first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
-    rank = np.arange(rows.size) - np.repeat(row_first, np.diff(np.r_[row_first, rows.size]))
-    renumber = np.empty(rows.size, dtype=np.int64)
-    renumber[np.argsort(rank * n + rows)] = np.arange(rows.size)
-    slot = 2 * renumber[g] + lane_tab[post, pre][order]
-    group_rows = np.empty(rows.size, dtype=np.int64)
-    group_rows[renumber] = rows
-    return order, slot, post.size, post.size, rows.size, group_rows
-
-
-def prepare_matvec(n_neurons, post, pre, dense_order=None, w_order=None) -> MatvecPlan:
+def prepare_matvec(n_neurons, post, pre, dense_order=None) -> MatvecPlan:
     """Plan for ``W @ x`` over the edges pre[k] -> post[k] (any order, no duplicates).
 
     dense_order: None = the reference's rule (``uses_sequential_sum``);
-    True = always the BLAS (dense) order; False = always the sequential sum.
-    w_order: memory order of the dense W whose ``W @ x`` is reproduced, "C"
-    (sgemv_t) or "F" (sgemv_n); default ``REFERENCE_W_ORDER``.
+    True = always the BLAS (sgemv_t, C-ordered W) order; False = always the
+    sequential sum.
     """
     n, post, pre = _check_edges(n_neurons, post, pre)
     e = post.size
-    w_order = REFERENCE_W_ORDER if w_order is None else w_order
-    if w_order not in ("C", "F"):
-        raise ValueError(f"w_order must be 'C' or 'F', got {w_order!r}")
     sequential = uses_sequential_sum(n, e) if dense_order is None else not dense_order
     if sequential:
         # Row by row in ascending presynaptic index (scipy CSR order); the
@@ -421,10 +626,9 @@ def prepare_matvec(n_neurons, post, pre, dense_order=None, w_order=None) -> Matv
                 f"N={n}: numpy's sgemv would run multi-threaded (N > {MAX_DENSE_N}), "
                 "an order this module does not model"
             )
-        mode = MODE_SGEMV_T if w_order == "C" else MODE_SGEMV_N
-        build = _sgemv_t_plan if w_order == "C" else _sgemv_n_plan
-        order, slot, e_fused, e_main, n_extra, extra = build(n, post, pre)
-        n_acc = N_LANES * n if w_order == "C" else 2 * n_extra
+        mode = MODE_SGEMV_T
+        order, slot, e_fused, e_main, n_extra, extra = _sgemv_t_plan(n, post, pre)
+        n_acc = N_LANES * n
 
     code = np.zeros(_HEADER + 2 * e + extra.size, dtype=np.uint32)
     code[:6] = [mode, n, e, e_fused, e_main, n_extra]
@@ -445,13 +649,13 @@ def prepare_matvec(n_neurons, post, pre, dense_order=None, w_order=None) -> Matv
 
 
 # --------------------------------------------------------------------------
-# Kernels
+# Kernels (one state vector)
 # --------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def matvec_f32_raw(code, work, w, x, out):
-    """out[:N] = W @ x exactly as numpy float32 computes it.
+    """out[:N] = W @ x exactly as numpy float32 computes it (C-ordered W).
 
     code, work: ``plan.code``, ``plan.work``; w: float32[E] in plan order;
     x: float32[N]; out: float32[N], not aliasing x.
@@ -472,21 +676,8 @@ def matvec_f32_raw(code, work, w, x, out):
             out[i] = out[i] + w[k] * x[code[_HEADER + 2 * k + 1]]
         return
 
-    acc = work
-    if mode == MODE_SGEMV_N:
-        # sgemv_n: per (row, column group) two fma chains, then the group sums
-        # are added to y in order (controller_blas.sgemv_n_row).
-        acc[: 2 * n_extra] = F32(0.0)
-        for k in range(e):
-            s = code[_HEADER + 2 * k]
-            acc[s] = fma_f32(w[k], x[code[_HEADER + 2 * k + 1]], acc[s])
-        out[:n] = F32(0.0)
-        for g in range(n_extra):
-            i = code[base + g]
-            out[i] = out[i] + (acc[2 * g] + acc[2 * g + 1])
-        return
-
     # sgemv_t (controller_blas.sgemv_t_row): 8 lanes per row at acc[lane * n + row].
+    acc = work
     acc[:] = F32(0.0)
     for k in range(e_fused):  # vfmadd231ps kernels
         s = code[_HEADER + 2 * k]
@@ -517,27 +708,410 @@ def matvec_f32_raw(code, work, w, x, out):
         out[i] = out[i] + acc_t
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def matvec_tanh_raw(code, work, w, x, out):
-    """out = np.tanh(W @ x) bit for bit (arguments as ``matvec_f32_raw``)."""
+    """out[:N] = tanh(W @ x) as the reference computes it (arguments as ``matvec_f32_raw``)."""
     matvec_f32_raw(code, work, w, x, out)
-    tanh_inplace(out)
+    tanh_inplace(out[: code[_H_N]])
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def matvec_f32(plan, w, x, out):
     """``matvec_f32_raw(plan.code, plan.work, w, x, out)``."""
     matvec_f32_raw(plan.code, plan.work, w, x, out)
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def matvec_tanh(plan, w, x, out):
-    """out = np.tanh(W @ x) bit for bit: ``matvec_tanh_raw(plan.code, plan.work, w, x, out)``.
+    """out = tanh(W @ x) as the reference: ``matvec_tanh_raw(plan.code, plan.work, w, x, out)``.
 
     Taking the fields out of the plan costs numba ~50 ns of reference counting
     per call; hot loops can unpack ``code, work`` once and call the _raw form.
     """
     matvec_tanh_raw(plan.code, plan.work, w, x, out)
+
+
+# --------------------------------------------------------------------------
+# Lockstep form: LANES state vectors at once
+# --------------------------------------------------------------------------
+#
+# Every quantity is stored as rows of LANES floats, lane j = state vector j:
+# a block's weights W[k * LANES + j] (row k = plan edge k; row E is all zero),
+# its states X[r * LANES + j]. One row operation is one vector instruction.
+#
+# The product becomes a straight-line program over rows of an accumulator
+# buffer Y, whose rows 0..N-1 are the neurons' sums (and, after tanh, the new
+# state), followed by one row per extra sgemv_t lane, a zero row ZERO (never
+# written) and a scratch row TMP. Each per-lane accumulator chain of the
+# one-vector kernel is kept in its order; the first operation of a chain reads
+# ZERO instead of a zeroed accumulator (the same +0). Instructions, int32
+# words, row operands premultiplied by LANES (they are offsets):
+#
+#   FMA     d, a, b, c   Y[d] = fma(W[a], X[b], Y[c])         (vfmadd rows)
+#   MULADD  d, a, b, c   Y[d] = Y[c] + W[a] * X[b]            (mulps+addps, CSR)
+#   ADD     d, a, b, -   Y[d] = Y[a] + Y[b]                   (lane reduction)
+#   MUL     d, a, b, -   Y[d] = W[a] * X[b]                   (C tail)
+#
+# The 8-lane reduction tree ((l0+l4)+(l1+l5))+((l2+l6)+(l3+l7)) keeps only the
+# adds whose both operands exist: an absent lane is +0 and v + 0 == v (up to
+# the sign of a zero sum, which no later operation can observe: products and
+# sums of a nonzero value never depend on it, and -0 == +0 in the argmax).
+# Chains are interleaved (all first operations, then all second ones, ...) so
+# consecutive instructions do not wait on each other.
+
+OP_FMA, OP_MULADD, OP_ADD, OP_MUL = range(4)
+# meta: N, E, rows of Y, ZERO row, TMP row, then the instruction counts of
+# the four sections (edge FMAs, edge MULADDs, ADDs, tail), each section of
+# 4-word instructions in ``ops`` after the previous one.
+_M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range(9)
+_TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
+
+
+class LaneProgram(NamedTuple):
+    """A network's product in lockstep form (see the notes above ``OP_FMA``).
+
+    meta: int64[9]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
+        counts of edge-FMA, edge-MULADD, ADD and tail instructions.
+    ops: int32[4 * total]: the instructions, section after section; tail
+        instructions carry their opcode in the last word's high bits (see
+        ``lanes_iteration``).
+    edges: int32[2 * E]: (post, pre) of plan edge k, premultiplied by LANES
+        (for the plasticity trace ``H[k] += Y[post] * X[pre]``).
+    """
+
+    meta: np.ndarray
+    ops: np.ndarray
+    edges: np.ndarray
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.meta[_M_ROWS])
+
+
+def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
+    """The lockstep program of ``plan``: weights stay in plan order (row k = plan edge k)."""
+    code = plan.code
+    mode, n, e, e_fused, e_main, n_extra = (int(v) for v in code[:6])
+    slot = code[_HEADER : _HEADER + 2 * e : 2].astype(np.int64)
+    pre = code[_HEADER + 1 : _HEADER + 2 * e : 2].astype(np.int64)
+    k_main = np.arange(e_main)  # edges summed in lane chains (the rest: sgemv_t's C tail)
+    if mode == MODE_SEQUENTIAL:  # one chain per row, in plan (= ascending pre) order
+        row, lane = slot, np.zeros(e, np.int64)
+        kind = np.full(e, OP_MULADD)
+    else:
+        row, lane = slot[:e_main] % n, slot[:e_main] // n
+        kind = np.where(k_main < e_fused, OP_FMA, OP_MULADD)
+
+    # Y row of each (row, lane) chain: the row itself for the leftmost present
+    # leaf of the row's reduction tree (the tree's result lands there), else
+    # an extra row.
+    present = np.zeros((n, N_LANES), dtype=bool)
+    present[row, lane] = True
+    chain_row = np.full((n, N_LANES), -1, dtype=np.int64)
+    n_rows = n
+    for i in np.flatnonzero(present.any(axis=1)):
+        leaves = [j for j in _TREE if present[i, j]]
+        chain_row[i, leaves[0]] = i
+        for j in leaves[1:]:
+            chain_row[i, j] = n_rows
+            n_rows += 1
+    zero, tmp = n_rows, n_rows + 1
+    n_rows += 2
+
+    # Edge instructions: each chain in plan order (ascending column), the
+    # chains interleaved by rank (all first operations, then all second ...).
+    dest = chain_row[row, lane]
+    by_chain = np.argsort(dest, kind="stable")
+    rank = np.empty(e_main, np.int64)
+    if e_main:
+        d_sorted = dest[by_chain]
+        start = np.flatnonzero(np.r_[True, d_sorted[1:] != d_sorted[:-1]])
+        rank[by_chain] = np.arange(e_main) - np.repeat(start, np.diff(np.r_[start, e_main]))
+    src = np.where(rank == 0, zero, dest)
+    edge_ops = np.stack([dest, k_main, pre[k_main], src], axis=1)
+    sections = []
+    for op in (OP_FMA, OP_MULADD):
+        sel = np.flatnonzero(kind == op)
+        sections.append(edge_ops[sel[np.lexsort((dest[sel], rank[sel]))]])
+
+    # Reduction adds, level by level over all rows (pairs (l0,l4), (l1,l5), ...,
+    # then their sums); a row without any input is set to +0.
+    has_main = present.any(axis=1)
+    tail_rows = set()
+    if mode == MODE_SGEMV_T:
+        tail_rows = {int(code[_HEADER + 2 * e + _TAIL_WIDTH * r]) for r in range(n_extra)}
+    adds = [(i, zero, zero) for i in np.flatnonzero(~has_main) if int(i) not in tail_rows]
+    levels = [[], [], []]
+    for i in np.flatnonzero(present.sum(axis=1) > 1):
+        nodes = [chain_row[i, j] for j in _TREE]  # -1: absent
+        for level in levels:
+            merged = []
+            for a, b in zip(nodes[0::2], nodes[1::2], strict=True):
+                if a >= 0 and b >= 0:
+                    level.append((a, a, b))
+                merged.append(a if a >= 0 else b)
+            nodes = merged
+    adds += levels[0] + levels[1] + levels[2]
+    adds = np.array([(d, a, b, 0) for d, a, b in adds], np.int64).reshape(-1, 4)
+
+    # The C tail of sgemv_t_4.c (as in matvec_f32_raw); absent weights read W
+    # row E (zeros); the row's sum so far is ZERO if it had no lane chains.
+    tail = []
+    for r in range(n_extra if mode == MODE_SGEMV_T else 0):
+        t = _HEADER + 2 * e + _TAIL_WIDTH * r
+        i, j, mask = (int(v) for v in code[t : t + 3])
+        wk = [int(code[t + 3 + c]) if mask & (1 << c) else e for c in range(3)]
+        y_in = i if has_main[i] else zero
+        if n - j == 1:
+            tail.append((OP_FMA, i, wk[0], j, y_in))
+            continue
+        tail.append((OP_MUL, tmp, wk[1], j + 1, 0))
+        tail.append((OP_FMA, tmp, wk[0], j, tmp))
+        if n - j == 3:
+            tail.append((OP_FMA, tmp, wk[2], j + 2, tmp))
+        tail.append((OP_ADD, i, y_in, tmp, 0))
+    # as offsets; the opcode goes in the high bits of the last word
+    opcodes = np.array([t[0] for t in tail], np.int64)
+    tail = np.array([t[1:] for t in tail], np.int64).reshape(-1, 4) * LANES
+    tail[:, 3] |= opcodes << 24
+
+    ops = np.concatenate([sections[0] * LANES, sections[1] * LANES, adds * LANES, tail])
+    if ops.size and (ops.max() >= 2**31 or (ops[:, 3] & 0xFFFFFF).max() >= 2**24):
+        raise ValueError("network too large for the lockstep program's int32 offsets")
+    meta = np.array(
+        [n, e, n_rows, zero, tmp, len(sections[0]), len(sections[1]), len(adds), len(tail)],
+        dtype=np.int64,
+    )
+    edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
+    return LaneProgram(meta, ops.astype(np.int32).ravel(), edges.astype(np.int32).ravel())
+
+
+def _lanes_codegen(emit, n_operands):
+    """Codegen of ``d[do : do+LANES] = emit(a[ao : ...], ...)`` for (array, offset) pairs."""
+
+    def codegen(context, builder, signature, vals):
+        ptrs = [
+            _lane_ptr(context, builder, signature.args[2 * m], vals[2 * m], vals[2 * m + 1])
+            for m in range(n_operands + 1)
+        ]
+        loaded = [builder.load(p, align=4) for p in ptrs[1:]]
+        builder.store(emit(builder, *loaded), ptrs[0], align=4)
+        return context.get_dummy_value()
+
+    return codegen
+
+
+def _lanes_op3(name, doc, emit):
+    @intrinsic
+    def op(typingctx, d, do, a, ao, b, bo, c, co):
+        _check_lane_arrays(d, a, b, c)
+        i = types.intp
+        return types.void(d, i, a, i, b, i, c, i), _lanes_codegen(emit, 3)
+
+    op.__name__, op.__doc__ = name, doc
+    return op
+
+
+def _lanes_op2(name, doc, emit):
+    @intrinsic
+    def op(typingctx, d, do, a, ao, b, bo):
+        _check_lane_arrays(d, a, b)
+        i = types.intp
+        return types.void(d, i, a, i, b, i), _lanes_codegen(emit, 2)
+
+    op.__name__, op.__doc__ = name, doc
+    return op
+
+
+def _emit_fma(builder, a, b, c):
+    fn = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(_VF, [_VF] * 3), f"llvm.fma.v{LANES}f32"
+    )
+    return builder.call(fn, [a, b, c])
+
+
+# Subnormal numbers. The controller's states are often tiny (neurons far from the
+# inputs: the developed weights are all near 1/8), so products, Hebbian products above
+# all, often round to subnormals or have subnormal operands. On x86 cores a float32
+# multiply, fma or subtract that produces a subnormal from normal operands, or a
+# multiply or fma with a subnormal operand, takes a microcode assist (~100 cycles per
+# instruction; measured here), while integer operations, fma with a normal result,
+# float32 -> float64 conversion and double arithmetic on normal doubles do not. Two
+# exact replacements for round(a * b) (the same bits for every input) avoid them:
+#
+# ``_emit_mul_small`` (a, b not subnormal): c = 2^-126 with the product's sign and
+#   t = fma(a, b, c), a normal number. If |t| < 2^-125, the exact product p has
+#   |p| < 2^-126 and t = c + RN(p) on the 2^-149 grid of [2^-126, 2^-125], so the bits
+#   of |RN(p)| are bits(|t|) - bits(2^-126) (same exponent: the difference of the
+#   mantissas; t = 2^-125 gives 2^-126, also right), with the sign or'ed in. Otherwise
+#   a * b, with a replaced by 0 in the small lanes (a zero, not subnormal, product).
+# ``_emit_mul_exact`` (any a, b): p = double(a) * double(b), exact and never subnormal;
+#   |p| >= 2^-126: float(p), one rounding; |p| < 2^-126: the subnormal with the sign
+#   and mantissa k = RN(p * 2^149) (round-half-even to an integer by adding and
+#   subtracting 2^52), built from its bits (float(p) of small lanes converts 0 instead).
+#
+# They cost ~4x and ~8x a multiply, so kernels pick them per row from the rows'
+# magnitude flags (``lanes_flags``): the plain multiply where no product can be
+# subnormal.
+_VD = ir.VectorType(ir.DoubleType(), LANES)
+
+
+def _vd(value):
+    return _splat(_VD, float(value))
+
+
+def _emit_mul(builder, a, b):
+    return builder.fmul(a, b)
+
+
+# LLVM may rewrite select(m, x, op(select(m, 0, y))) into select(m, x, op(y)) (the
+# inner select only matters where m is false), which would multiply the small lanes
+# after all. The inner selects therefore test a copy of the mask passed through an
+# empty inline asm statement (an opaque copy of an integer register, valid on every
+# target), which the optimiser cannot relate to m.
+_OPAQUE = ir.InlineAsm(ir.FunctionType(ir.IntType(32), [ir.IntType(32)]), "", "=r,0")
+
+
+def _opaque_mask(builder, mask):
+    i16, i32 = ir.IntType(LANES), ir.IntType(32)
+    word = builder.call(_OPAQUE, [builder.zext(builder.bitcast(mask, i16), i32)])
+    return builder.bitcast(builder.trunc(word, i16), mask.type)
+
+
+def _emit_mul_small(builder, a, b):
+    b_ = builder
+    sign = b_.and_(b_.xor(b_.bitcast(a, _VI), b_.bitcast(b, _VI)), _vi(_SIGN))
+    c = b_.bitcast(b_.or_(sign, _vi(0x00800000)), _VF)
+    t = b_.and_(b_.bitcast(_emit_fma(b_, a, b, c), _VI), _vi(_ABS))
+    small = b_.icmp_unsigned("<", t, _vi(0x01000000))  # |t| < 2^-125 (and not NaN)
+    tiny = b_.bitcast(b_.or_(b_.sub(t, _vi(0x00800000)), sign), _VF)
+    big = b_.fmul(b_.select(_opaque_mask(b_, small), _vf(0.0), a), b)
+    return b_.select(small, tiny, big)
+
+
+def _emit_mul_exact(builder, a, b):
+    b_ = builder
+    sign = b_.and_(b_.xor(b_.bitcast(a, _VI), b_.bitcast(b, _VI)), _vi(_SIGN))
+    p = b_.fmul(b_.fpext(a, _VD), b_.fpext(b, _VD))
+    fabs = cgutils.get_or_insert_function(
+        b_.module, ir.FunctionType(_VD, [_VD]), f"llvm.fabs.v{LANES}f64"
+    )
+    ap = b_.call(fabs, [p])
+    small = b_.fcmp_ordered("<", ap, _vd(2.0**-126))
+    k = b_.fsub(b_.fadd(b_.fmul(ap, _vd(2.0**149)), _vd(2.0**52)), _vd(2.0**52))
+    tiny = b_.bitcast(b_.or_(b_.fptosi(k, _VI), sign), _VF)
+    big = b_.fptrunc(b_.select(_opaque_mask(b_, small), _vd(0.0), p), _VF)
+    return b_.select(small, tiny, big)
+
+
+lanes_fma = _lanes_op3("lanes_fma", "d = fma(a, b, c) per lane, single rounding", _emit_fma)
+lanes_muladd = _lanes_op3(
+    "lanes_muladd",
+    "d = c + round(a * b) per lane (not fused)",
+    lambda b, x, y, z: b.fadd(z, _emit_mul(b, x, y)),
+)
+lanes_muladd_small = _lanes_op3(
+    "lanes_muladd_small",
+    "``lanes_muladd``, the same bits, fast on subnormal products of non-subnormal operands",
+    lambda b, x, y, z: b.fadd(z, _emit_mul_small(b, x, y)),
+)
+lanes_muladd_exact = _lanes_op3(
+    "lanes_muladd_exact",
+    "``lanes_muladd``, the same bits, fast on subnormal operands",
+    lambda b, x, y, z: b.fadd(z, _emit_mul_exact(b, x, y)),
+)
+lanes_add = _lanes_op2("lanes_add", "d = a + b per lane", lambda b, x, y: b.fadd(x, y))
+lanes_mul = _lanes_op2("lanes_mul", "d = round(a * b) per lane", _emit_mul)
+
+
+@intrinsic
+def lanes_column_sums(typingctx, out, src, offset, n_rows):
+    """out[0:LANES] = sum over k < n_rows of float64(src[offset + k * LANES + lane]),
+    accumulated in ascending k from 0.0 in registers (float64 out, float32 src)."""
+    if not (isinstance(out, types.Array) and out.ndim == 1 and out.dtype == types.float64):
+        raise TypingError(f"lanes_column_sums: out must be a 1-D float64 array, got {out}")
+    _check_lane_arrays(src)
+    sig = types.void(out, src, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        vd = ir.VectorType(ir.DoubleType(), LANES)
+        total = cgutils.alloca_once_value(builder, ir.Constant(vd, [0.0] * LANES))
+        data = context.make_array(signature.args[1])(context, builder, value=args[1]).data
+        with cgutils.for_range(builder, args[3]) as loop:
+            at = builder.add(args[2], builder.mul(loop.index, ir.Constant(ir.IntType(64), LANES)))
+            row = builder.load(builder.bitcast(builder.gep(data, [at]), _VF.as_pointer()), align=4)
+            builder.store(builder.fadd(builder.load(total), builder.fpext(row, vd)), total)
+        dst = context.make_array(signature.args[0])(context, builder, value=args[0]).data
+        builder.store(builder.load(total), builder.bitcast(dst, vd.as_pointer()), align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(**_JIT)
+def aligned_zeros(n, dtype):
+    """np.zeros(n, dtype) starting on a 64-byte boundary (a LANES row never straddles cache
+    lines, which costs split loads and failed store forwarding)."""
+    item = np.zeros(1, dtype).itemsize
+    buf = np.zeros(n + 64 // item, dtype)
+    start = ((-buf.ctypes.data) % 64) // item
+    return buf[start : start + n]
+
+
+@njit(**_JIT)
+def lanes_row_flags(X, xo, n_rows, F, fo):
+    """F[fo + r] = magnitude flags (1 TINY, 2 VERY_TINY, 4 SUBNORMAL) of row r of X, r < n_rows."""
+    for r in range(n_rows):
+        F[fo + r] = lanes_flags(X, xo + r * LANES) >> 16
+
+
+@njit(inline="always", **_JIT)
+def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
+    """One thinking iteration of LANES state vectors: Y[0:N rows] = tanh(W @ X) per lane.
+
+    ops, meta: ``LaneProgram.ops`` / ``.meta``; W, X, Y: float32 arrays holding
+    the block at offsets wo, xo, yo (rows of LANES floats; W has E + 1 rows,
+    the last all zero; X and Y have ``meta[_M_ROWS]`` rows, row ZERO zero).
+    Y must not be X. FX[fo + r]: magnitude flags of X's row r (``lanes_row_flags``);
+    FY[fo + r] receives those of the new state.
+    """
+    k = 0
+    for _ in range(meta[_M_FMA]):
+        lanes_fma(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
+        k += 4
+    for _ in range(meta[_M_MULADD]):
+        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
+        if flags & 6 == 0:
+            lanes_muladd(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
+        elif flags & 4 == 0:
+            lanes_muladd_small(
+                Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
+            )
+        else:
+            lanes_muladd_exact(
+                Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
+            )
+        k += 4
+    for _ in range(meta[_M_ADD]):
+        lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])
+        k += 4
+    for _ in range(meta[_M_TAIL]):  # a few rows; opcode in the high bits of word 3
+        d = yo + ops[k]
+        c = ops[k + 3] & 0xFFFFFF
+        op = ops[k + 3] >> 24
+        if op == OP_FMA:
+            lanes_fma(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + c)
+        elif op == OP_MUL:
+            lanes_mul(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2])
+        else:
+            lanes_add(Y, d, Y, yo + ops[k + 1], Y, yo + ops[k + 2])
+        k += 4
+    for r in range(meta[_M_N]):
+        o = yo + r * LANES
+        mask = lanes_tanh(Y, o)
+        FY[fo + r] = (mask >> 16) & 7
+        if mask & SUSPECTS:
+            _finish_lanes(Y, o, mask & SUSPECTS)
 
 
 # --------------------------------------------------------------------------
@@ -557,9 +1131,9 @@ def dense_weights(n_neurons, post, pre, w, order=None) -> np.ndarray:
 def matvec_numpy(W, x, sequential=None) -> np.ndarray:
     """The reference sum: ``W @ x`` (float32 BLAS) or the sequential CSR sum.
 
-    The BLAS product depends on W's memory order (C: sgemv_t, F: sgemv_n), which
-    is kept as given. sequential=None applies ``uses_sequential_sum`` to W's
-    shape and nonzero count.
+    The BLAS product depends on W's memory order (C: sgemv_t, the reference's;
+    F: sgemv_n), which is kept as given. sequential=None applies
+    ``uses_sequential_sum`` to W's shape and nonzero count.
     """
     W = np.asarray(W, dtype=np.float32)
     x = np.ascontiguousarray(x, dtype=np.float32)
@@ -577,86 +1151,99 @@ def matvec_numpy(W, x, sequential=None) -> np.ndarray:
     return y
 
 
+def tanh_numpy(s) -> np.ndarray:
+    """The reference's tanh: float64 tanh of float32 sums, rounded once to float32."""
+    return np.tanh(np.asarray(s, dtype=np.float32).astype(np.float64)).astype(np.float32)
+
+
 def matvec_tanh_numpy(W, x, sequential=None) -> np.ndarray:
-    """np.tanh(W @ x) as the reference computes it (see ``matvec_numpy``)."""
-    return np.tanh(matvec_numpy(W, x, sequential))
+    """tanh(W @ x) as the reference computes it (see ``matvec_numpy``, ``tanh_numpy``)."""
+    return tanh_numpy(matvec_numpy(W, x, sequential))
 
 
 # --------------------------------------------------------------------------
-# Import-time self-check: refuse to run where numpy/OpenBLAS take other paths
+# Does this machine's plain NumPy compute what the reference computed?
 # --------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def _tanh_scalar_array(xs, out):
+class NumpyMismatchError(RuntimeError):
+    """This machine's NumPy/OpenBLAS does not reproduce the reference's arithmetic."""
+
+
+@njit(**_JIT)
+def _tanh_reference_array(xs, out):
     for i in range(xs.shape[0]):
-        out[i] = tanh_f32(xs[i])
+        out[i] = tanh_reference(xs[i])
 
 
-class ControllerPlatformError(RuntimeError):
-    """This machine's numpy would not compute what the compiled controller computes."""
+@njit(**_JIT)
+def _product_rows(code, work, w, X, Y):
+    for r in range(X.shape[0]):
+        matvec_f32_raw(code, work, w, X[r], Y[r])
 
 
-def _self_check() -> None:
-    """Refuse to import where numpy/OpenBLAS would not run the code paths emulated here.
+@lru_cache(maxsize=1)
+def check_numpy_matches_reference() -> None:
+    """Raise ``NumpyMismatchError`` unless this machine's NumPy computes the reference's bits.
 
-    numpy takes simd_tanh_f32 only with native FMA, and the sgemv_t order is
-    that of OpenBLAS's SkylakeX (AVX-512) kernels; on other CPUs both pick
-    other code (npy_tanhf, Haswell/Zen/... sgemv kernels). The vector tanh
-    also needs AVX-512 to run at all, so the CPU is checked before any probe.
+    The compiled controller does not need this (it emulates the reference's
+    order itself); the plain-NumPy oracle does. Probes: ``W @ x`` with
+    C-ordered W against the sgemv_t emulation for many N (the order OpenBLAS's
+    SkylakeX kernels use; other CPUs' kernels sum in other orders), and
+    ``np.tanh`` in float64 rounded to float32 against glibc's tanh, including
+    arguments whose tanh lies near a float32 rounding midpoint. Cached: runs
+    once per process.
     """
-    import llvmlite.binding as llvm
-
-    features = llvm.get_host_cpu_features()
-    missing = [f for f in ("avx512f", "fma") if not features.get(f, False)]
-    if missing:
-        raise ControllerPlatformError(
-            f"morphoplast.controller needs a CPU with {', '.join(missing)}: it reproduces numpy's "
-            "FMA tanh and OpenBLAS's SkylakeX sgemv kernels bit for bit, and on this CPU "
-            f"({llvm.get_host_cpu_name()}) numpy runs other code. Refusing to continue."
-        )
-    bits = np.concatenate(
-        [
-            np.arange(0, 1 << 32, 4099, dtype=np.uint64).astype(np.uint32),
-            np.array(
-                [0, 0x80000000, 1, 0x807FFFFF, 0x7F7FFFFF, 0x7F800000, 0xFF800000, 0x7FC00000],
-                np.uint32,
-            ),
-        ]
-    )
-    xs = bits.view(np.float32)
-    ref = np.tanh(xs).view(np.uint32)
-    scalar = np.empty_like(xs)
-    _tanh_scalar_array(xs, scalar)
-    vector = xs.copy()
-    tanh_inplace(vector)
-    for name, got in (("tanh_f32", scalar), ("tanh_inplace", vector)):
-        bad = np.flatnonzero(got.view(np.uint32) != ref)
-        if bad.size:
-            raise ControllerPlatformError(
-                f"morphoplast.controller: {name} differs from np.tanh on {bad.size} of "
-                f"{xs.size} probes (first x={xs[bad[0]]!r}). numpy is not running its FMA "
-                "simd_tanh_f32 here, so the compiled controller would not be bit-exact. "
-                "Refusing to continue."
-            )
     rng = np.random.default_rng(20240611)
-    for n in list(range(1, 21)) + [31, 48, 49, 64, 97, 130, 257]:
+    for n in list(range(1, 21)) + [31, 48, 49, 64, 97, 100, 130, 257, 420]:
         W = rng.uniform(-1, 1, (n, n)).astype(np.float32)
         W[rng.random((n, n)) < 0.3] = 0
-        x = rng.uniform(-1, 1, n).astype(np.float32)
+        X = rng.uniform(-1, 1, (4, n)).astype(np.float32)
         post, pre = np.nonzero(W)
-        for order, kernel in (("C", "sgemv_t"), ("F", "sgemv_n")):
-            plan = prepare_matvec(n, post, pre, dense_order=True, w_order=order)
-            out = np.empty(n, np.float32)
-            matvec_f32(plan, W[post, pre][plan.edge_order], x, out)
-            ref = np.asarray(W, order=order) @ x
-            if not np.array_equal(out.view(np.uint32), ref.view(np.uint32)):
-                raise ControllerPlatformError(
-                    f"morphoplast.controller: the {kernel} emulation differs from numpy's "
-                    f"W @ x for N={n} ({order}-ordered W). numpy's OpenBLAS is not running "
-                    "the SkylakeX (AVX-512) sgemv kernels this order was derived from. "
-                    "Refusing to continue."
-                )
+        plan = prepare_matvec(n, post, pre, dense_order=True)
+        Y = np.empty_like(X)
+        _product_rows(plan.code, plan.work, W[post, pre][plan.edge_order], X, Y)
+        ref = np.stack([np.ascontiguousarray(W) @ x for x in X])
+        if not np.array_equal(Y.view(np.uint32), ref.view(np.uint32)):
+            raise NumpyMismatchError(
+                f"numpy's W @ x (C-ordered float32 W, N={n}) differs from the sgemv_t order "
+                "the reference used (OpenBLAS SkylakeX kernels): the NumPy oracle would not "
+                "reproduce the reference's episodes on this machine"
+            )
+    xs = np.concatenate(
+        [
+            rng.normal(0, 1, 100_000).astype(np.float32) * F32(10) ** rng.integers(-8, 2, 100_000),
+            _MIDPOINT_PROBES.view(np.float32),
+        ]
+    ).astype(np.float32)
+    want = np.empty_like(xs)
+    _tanh_reference_array(xs, want)
+    got = tanh_numpy(xs)
+    bad = np.flatnonzero(got.view(np.uint32) != want.view(np.uint32))
+    if bad.size:
+        raise NumpyMismatchError(
+            f"np.tanh (float64, rounded to float32) differs from glibc's tanh on {bad.size} "
+            f"of {xs.size} probes (first x={xs[bad[0]]!r}): the NumPy oracle would not "
+            "reproduce the reference's tanh on this machine"
+        )
 
 
-_self_check()
+# float32 arguments whose float64 tanh lies within 64 double ulps of a float32
+# rounding midpoint (found by search), and their negatives: where two tanh
+# implementations are most likely to round apart.
+_MIDPOINT_PROBES = np.array(
+    [
+        0x39B89BA2,
+        0x39B89BA3,
+        0x3A27BA3B,
+        0x3A5E773A,
+        0x3C4E34B0,
+        0x3C96AE2E,
+        0x3DA99442,
+        0x3DC95DB7,
+        0x3F172BE6,
+        0x3F20B67F,
+    ],
+    dtype=np.uint32,
+)
+_MIDPOINT_PROBES = np.concatenate([_MIDPOINT_PROBES, _MIDPOINT_PROBES | np.uint32(0x80000000)])

@@ -2,24 +2,21 @@
 
 NumPy's ``W @ x`` for a float32 (N, N) W and float32 (N,) x calls
 ``cblas_sgemv`` (numpy/_core/src/umath/matmul.c.src, ``FLOAT_gemv``), and the
-memory order of W decides the kernel:
+memory order of W decides the kernel. The reference's W is C-contiguous
+(``np.zeros((N, N)); W[post, pre] = w``): ``cblas_sgemv(ColMajor, Trans, ...)``
+-> ``sgemv_t`` (kernel/x86_64/sgemv_t_4.c): every y[i] is a blocked dot product
+of row i with x. (A Fortran-ordered W would run ``sgemv_n``, which sums in
+another order; the golden episodes rule it out, and it is not modelled here.)
 
-* C-contiguous W (``np.zeros((N, N)); W[post, pre] = w``):
-  ``cblas_sgemv(ColMajor, Trans, ...)`` -> ``sgemv_t`` (kernel/x86_64/
-  sgemv_t_4.c): every y[i] is a blocked dot product of row i with x.
-* Fortran-ordered W (e.g. ``W = A.T`` for an adjacency matrix A[pre, post]):
-  ``cblas_sgemv(RowMajor, Trans, ...)`` -> ``sgemv_n`` (sgemv_n_4.c): y is
-  built column block by column block, ``y += A[:, block] @ x[block]``.
-
-Both kernels come from KERNEL.HASWELL (included by KERNEL.SKYLAKEX); NumPy
-2.4.6 bundles OpenBLAS 0.3.31, core "SkylakeX", whose sgemv sources equal those
-of 0.3.29 and 0.3.34. ``interface/gemv.c`` first sets y = 0 (beta = 0) and
+The kernel comes from KERNEL.HASWELL (included by KERNEL.SKYLAKEX); NumPy
+2.4.6 bundles OpenBLAS 0.3.31, core "SkylakeX", whose sgemv_t sources equal
+those of 0.3.29 and 0.3.34. ``interface/gemv.c`` first sets y = 0 (beta = 0) and
 runs single-threaded while m * n < 115200 * 4 (N <= 678). N = 1 never reaches
 gemv: NumPy's matmul takes its ``scalar_out`` branch (``FLOAT_dot``, one
 ``sdot``), which is just the rounded product.
 
 Each kernel path reduces to a per-row recipe over the row's *columns* j (zero
-entries change nothing; see below). ``sgemv_t_row``:
+entries change nothing; see below), ``sgemv_t_row``:
 
 1. Eight float32 accumulators ("lanes") start at +0.
 2. Columns ``j < rem_start`` are visited in ascending j; column j goes to lane
@@ -35,18 +32,14 @@ entries change nothing; see below). ``sgemv_t_row``:
    2 columns: y = y + fma(a0, x0, a1 * x1)
    3 columns: y = y + fma(a2, x2, fma(a0, x0, a1 * x1))
 
-``sgemv_n_row``: the columns fall into consecutive groups; per group two
-accumulators start at +0, each column j of the group does
-``acc[lane_j] = fma(w, x, acc[lane_j])`` in ascending j, and then
-``y = y + (acc0 + acc1)``, group after group, from y = 0.
-
 Why zero entries can be dropped: fma(0, x, acc) == acc and acc + 0 == acc for
 every finite x and acc != -0; the accumulators start at +0 and a
-round-to-nearest sum can only be -0 if both operands are -0, so no partial sum
-(and no output) is ever -0. Hence the sparse recipes, run over the edges of a
-row only, reproduce every bit of the dense product, including +0 for rows
-without edges. (A zero weight times an infinite or NaN x would differ; the
-controller's x is finite.)
+round-to-nearest sum can only be -0 if both operands are -0 (or an fma's exact
+result underflows to -0), so the sparse recipes, run over the edges of a row
+only, reproduce the dense product, including +0 for rows without edges, up to
+the sign of a zero (which no later step can observe: a nonzero sum or product
+never depends on it, and -0 == +0 in the argmax). (A zero weight times an
+infinite or NaN x would differ; the controller's x is finite.)
 
 Every rule below was derived from the OpenBLAS sources and confirmed against
 NumPy's ``W @ x`` on this machine (tests/test_controller.py).
@@ -177,60 +170,3 @@ def sgemv_t_table(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for a in (fused, lane, rem_start):
         a.flags.writeable = False
     return fused, lane, rem_start
-
-
-def sgemv_n_row(n: int, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fortran-ordered W: (group[j], lane[j]) of every column j of row i (sgemv_n_4.c)."""
-    if not 1 <= n <= MAX_DENSE_N:
-        raise ValueError(f"no sgemv_n model for N={n} (1..{MAX_DENSE_N})")
-    if not 0 <= i < n:
-        raise ValueError(f"row {i} out of range for N={n}")
-    j = np.arange(n)
-    zero = np.zeros(n, dtype=np.int16)
-    kernel = _sgemv_n_kernel(n, i)
-    if kernel == "chain":
-        # n <= 48 columns (n != 4): sgemv_kernel_n_128 (sgemv_n_microk_skylakex-8.c),
-        # per row one vfmadd chain over all columns, then y = fma(acc, alpha, y).
-        # Rows i >= NB (the m & 3 tail): the C loop ``temp += a * x`` over all
-        # columns (GCC-contracted to fma), then ``y += alpha * temp``.
-        return zero, zero.astype(np.int8)
-    # Columns: blocks of 8 via sgemv_kernel_4x8, then 4 via sgemv_kernel_4x4
-    # (sgemv_n_microk_haswell-4.c), then 2 and 1 via sgemv_kernel_n_64
-    # (skylakex-8.c); each block's sum is added to y on its own.
-    n8 = n >> 3
-    tail = [4] * bool(n & 4) + [2] * bool(n & 2) + [1] * bool(n & 1)
-    starts = np.concatenate([8 * np.arange(n8), 8 * n8 + np.cumsum([0] + tail[:-1])]).astype(int)
-    group = np.searchsorted(starts, j, side="right") - 1
-    # Rows: the 4x8 / 4x4 kernels take a lone 4-row block when NB & 4, then an
-    # 8-row block when the rest & 8 ("testq $4", "testq $8"), both with two
-    # accumulators (ymm4: even, ymm5: odd columns of the block; vaddps, then
-    # y + sum), and the remaining 16-row blocks with one accumulator per row
-    # (y = fma(acc, alpha, y)). The 2- and 1-column kernels use one always.
-    width = np.array([8] * n8 + tail)[group]
-    lane = np.where((kernel == "two") & (width >= 4), (j - starts[group]) % 2, 0)
-    return group.astype(np.int16), lane.astype(np.int8)
-
-
-def _sgemv_n_kernel(n: int, i: int) -> str:
-    """Row i's code path: one fma "chain" over the row, or "two" / "one" accumulators per block."""
-    nb = n & -4  # rows handled by the 4x8 / 4x4 kernels
-    if (n <= 48 and n != 4) or i >= nb:
-        return "chain"
-    s4 = nb & 4
-    return "two" if i < s4 + ((nb - s4) & 8) else "one"
-
-
-@lru_cache(maxsize=64)
-def sgemv_n_table(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``sgemv_n_row`` for every row: group[i, j] int16, lane[i, j] int8 (cached, read-only)."""
-    group = np.zeros((n, n), dtype=np.int16)
-    lane = np.zeros((n, n), dtype=np.int8)
-    layouts = {}  # one per kernel
-    for i in range(n):
-        kernel = _sgemv_n_kernel(n, i)
-        if kernel not in layouts:
-            layouts[kernel] = sgemv_n_row(n, i)
-        group[i], lane[i] = layouts[kernel]
-    group.flags.writeable = False
-    lane.flags.writeable = False
-    return group, lane

@@ -29,6 +29,7 @@ The phase-2 vector is used from the 1-based ``switch_step``-th step on, as the
 when the step count reaches ``TaskSpec.max_steps`` (also on a terminal step).
 """
 
+import functools
 from typing import NamedTuple
 
 import gymnasium as gym
@@ -344,11 +345,24 @@ def params_for(task: str, changes=None) -> np.ndarray:
     gymnasium env, so defaults, valid names and derived quantities are exactly
     those of the installed gymnasium and of the ``PhysicsSwitch`` wrapper.
     """
+    key = tuple(sorted((changes or {}).items()))
+    try:
+        return _cached_params(task_spec(task).name, key).copy()
+    except TypeError:  # an unhashable value: let apply_changes name what is wrong
+        return _fresh_params(task, key)
+
+
+def _fresh_params(task: str, changes: tuple) -> np.ndarray:
     spec = task_spec(task)
     env = gym.make(spec.gym_id).unwrapped
     if changes:
-        apply_changes(env, changes)
+        apply_changes(env, dict(changes))
     return _PACK[spec.code](env)
+
+
+# gym.make costs milliseconds; a campaign or sweep asks for the same few vectors
+# thousands of times
+_cached_params = functools.lru_cache(maxsize=256)(_fresh_params)
 
 
 def variant_params(task: str, variant=None, switch_step: int | None = None):

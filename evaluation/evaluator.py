@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import prepare_matvec
+from ..controller import prepare_lanes, prepare_matvec
 from ..development.network import Network
 from ..envs.physics import make_env
 from ..envs.tasks import TaskSpec, task_spec
@@ -88,7 +88,7 @@ class Episodes:
         if not seeds or min(seeds) < 0:
             raise ValueError(f"seeds must be a non-empty list of non-negative integers: {seeds}")
         object.__setattr__(self, "seeds", seeds)
-        self.physics  # resolve the variant now so a bad one fails early
+        _ = self.physics  # resolve the variant now so a bad one fails early
 
     @property
     def spec(self) -> TaskSpec:
@@ -166,8 +166,9 @@ def is_evaluable(net: Network, spec: TaskSpec) -> bool:
     return net.n_neurons >= max(spec.min_neurons, spec.obs_dim, spec.n_actions)
 
 
-def evaluate(net: Network, episodes: Episodes, points: Points,
-             backend: str = "compiled") -> Evaluation:
+def evaluate(
+    net: Network, episodes: Episodes, points: Points, backend: str = "compiled"
+) -> Evaluation:
     """Run every (point, seed) episode of ``net``; frozen points are computed once."""
     spec = episodes.spec
     n_points, n_seeds = len(points), len(episodes.seeds)
@@ -176,15 +177,17 @@ def evaluate(net: Network, episodes: Episodes, points: Points,
         return Evaluation(points, episodes.seeds, nan, nan, nan, nan, nan, nan, evaluated=False)
     frozen = points.frozen(episodes.rule)
     # one row per distinct effective setting: the frozen network, then each plastic point
-    keys = [None if f else (e, d, int(pr)) for f, e, d, pr in
-            zip(frozen, points.eta, points.decay, points.protocol, strict=True)]
+    keys = [
+        None if f else (e, d, int(pr))
+        for f, e, d, pr in zip(frozen, points.eta, points.decay, points.protocol, strict=True)
+    ]
     unique = list(dict.fromkeys(keys))
     row_of = np.array([unique.index(k) for k in keys])
     etas = np.array([0.0 if k is None else k[0] for k in unique])
     decays = np.array([0.0 if k is None else k[1] for k in unique])
     protocols = np.array([ALWAYS if k is None else k[2] for k in unique], dtype=np.int64)
     plastic = np.array([k is not None for k in unique])
-    run = _run_compiled if backend == "compiled" else _run_gym
+    run = BACKENDS[backend]
     stats = run(net, episodes, etas, decays, protocols, plastic)[row_of]
     return Evaluation(
         points, episodes.seeds,
@@ -194,24 +197,32 @@ def evaluate(net: Network, episodes: Episodes, points: Points,
     )  # fmt: skip
 
 
-def _run_compiled(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
+def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True):
     spec = episodes.spec
     plan = prepare_matvec(net.n_neurons, net.post, net.pre)
     w0 = np.ascontiguousarray(net.weight.astype(np.float32)[plan.edge_order])
     states0, obs0 = episodes.starts
     params1, params2, switch = episodes.physics
     stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
-    args = (
-        spec.code, plan, w0, net.inputs.astype(np.int64), net.outputs.astype(np.int64),
-        net.thinking_steps, etas, decays, protocols, plastic, states0, obs0, params1,
-        params2, switch, spec.max_steps, stats,
-    )  # fmt: skip
-    compiled = R.COMPILED_RULES.get(episodes.rule)
-    if compiled is not None:
-        compiled(*args)
+    # None: the published rule compiled in, so the kernel is cached on disk (rollout.py)
+    rule = None if episodes.rule == "hebbian_decay" else get_rule(episodes.rule).kernel
+    if lockstep:
+        prog = prepare_lanes(plan)
+        network = (prog.meta, prog.ops, prog.edges)
+        kernel = R.rollout_points
     else:
-        R.rollout_points(get_rule(episodes.rule).kernel, *args)
+        network = (plan,)
+        kernel = R.rollout_points_scalar
+    kernel(
+        rule, spec.code, *network, w0, net.inputs.astype(np.int64),
+        net.outputs.astype(np.int64), net.thinking_steps, etas, decays, protocols, plastic,
+        states0, obs0, params1, params2, switch, spec.max_steps, stats,
+    )  # fmt: skip
     return stats
+
+
+def _run_scalar(net, episodes, etas, decays, protocols, plastic):
+    return _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=False)
 
 
 def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
@@ -223,8 +234,14 @@ def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
         for i in range(etas.size):
             eta = etas[i] if plastic[i] else 0.0
             for s, seed in enumerate(episodes.seeds):
-                stats[i, s] = rollout_gym(net, env, eta, decays[i], protocols[i], seed,
-                                          episodes.rule)
+                stats[i, s] = rollout_gym(
+                    net, env, eta, decays[i], protocols[i], seed, episodes.rule
+                )
     finally:
         env.close()
     return stats
+
+
+# "compiled": the lockstep kernel; "scalar": the plain one-episode-at-a-time kernel it is
+# tested against; "gym": real gymnasium environments and the NumPy controller (the oracle)
+BACKENDS = {"compiled": _run_compiled, "scalar": _run_scalar, "gym": _run_gym}

@@ -99,18 +99,28 @@ def rollout_gym(
             return out
 
 
-def evaluate_on_env(net: Network, env: gym.Env, points, seeds, rule: str = "hebbian_decay"
-                    ) -> np.ndarray:
+def evaluate_on_env(
+    net: Network, env: gym.Env, points, seeds, rule: str = "hebbian_decay"
+) -> np.ndarray:
     """Any gymnasium task: ``stats[point, episode]`` of ``net`` on ``env`` (e.g.
     ``make_env("MountainCar-v0", {"force": 0.002}, switch_step=100)``) for a
     :class:`~.evaluator.Points` batch. Build the network for ``task_dims(env)``."""
     obs_dim, n_actions = task_dims(env)
     if net.inputs.size != obs_dim or net.outputs.size != n_actions:
-        raise ValueError(f"the network has {net.inputs.size} inputs / {net.outputs.size} "
-                         f"outputs; the task needs {obs_dim} / {n_actions}")
+        raise ValueError(
+            f"the network has {net.inputs.size} inputs / {net.outputs.size} "
+            f"outputs; the task needs {obs_dim} / {n_actions}"
+        )
     stats = np.zeros((len(points), len(seeds), N_STATS))
     for i in range(len(points)):
         for s, seed in enumerate(seeds):
-            stats[i, s] = rollout_gym(net, env, float(points.eta[i]), float(points.decay[i]),
-                                      int(points.protocol[i]), int(seed), rule)
+            stats[i, s] = rollout_gym(
+                net,
+                env,
+                float(points.eta[i]),
+                float(points.decay[i]),
+                int(points.protocol[i]),
+                int(seed),
+                rule,
+            )
     return stats

@@ -1,13 +1,33 @@
 """The compiled rollout: one network x a batch of (eta, lambda, protocol) points x seeds.
 
-Each (point, seed) episode runs to its end inside one numba call; an episode that ends
-early costs nothing further. The arithmetic is the reference's float32 controller
-(:mod:`morphoplast.controller`, bit-exact with NumPy) on the float64 gymnasium twins
+The arithmetic is the reference's float32 controller (:mod:`morphoplast.controller`,
+bit-exact with the published code) on the float64 gymnasium twins
 (:mod:`morphoplast.envs.twins`, bit-exact with gymnasium), with the plasticity rule of
 spec section 4 applied after every ``env.step``.
 
-``rollout_points(rule, ...)`` takes the rule as a compiled function, so any registered rule
-works; ``rollout_hebbian_decay`` is the published rule bound in, cached on disk.
+Two kernels compute the same statistics:
+
+* ``rollout_points`` (the public, fast one) runs every (point, seed) episode of the
+  batch in lockstep, ``LANES`` = 16 episodes to a block: each block's weights, plastic
+  parts, traces and states are stored ``[row, lane]``, so every edge and neuron
+  operation is one 16-wide vector instruction, and each lane does exactly the scalar
+  operations of one episode (the results are the same bits). When an episode ends its
+  lane is refilled with the last running episode (``_move_lane``), so finished
+  episodes cost nothing further and the blocks stay full. Frozen points (no
+  plasticity) run as their own batch, without the Hebbian trace or the update.
+* ``rollout_points_scalar`` runs one episode at a time with the one-vector controller.
+  It is the plain version the fast kernel is tested against (tests/test_evaluator.py
+  checks both against the gymnasium oracle).
+
+Both take the rule as a compiled function (``rule(p, h, w0, eta, lam) -> p_new``), so any
+registered rule works, or ``None`` for the published rule: numba cannot cache a kernel
+that takes a function argument on disk, and the published rule is the one every sweep
+and campaign runs (see ``apply_rule``).
+
+Statistics per (point, episode), the last axis of ``stats``: total reward, phase-1
+reward, length, phase-1 length, and per phase the sum over the steps that made an update
+of the step's mean |delta w| over edges (float64, edges summed in plan order). OFF->ON:
+no update until phase 2 (the first is the one right after the switch step).
 """
 
 from __future__ import annotations
@@ -15,18 +35,59 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..controller import matvec_tanh
+from ..controller import (
+    _LANE_SHIFT,
+    LANES,
+    aligned_zeros,
+    fma_f32,
+    lanes_column_sums,
+    lanes_iteration,
+    lanes_muladd,
+    lanes_muladd_exact,
+    lanes_muladd_small,
+    lanes_row_flags,
+    matvec_tanh,
+)
 from ..envs.twins import env_observe, env_reward, env_step
-from ..plasticity.rules import OFF_ON, hebbian_decay
+from ..plasticity.rules import OFF_ON
 
 F32 = np.float32
+_JIT = {"cache": True, "error_model": "numpy"}
 
 # Per-episode statistics, the last axis of the ``stats`` output array.
 TOTAL, PHASE1, LENGTH, PHASE1_LENGTH, DW1, DW2 = range(6)
 N_STATS = 6
 
 
-@numba.njit(cache=True)
+# --------------------------------------------------------------------------
+# The plain kernel: one episode at a time
+# --------------------------------------------------------------------------
+
+
+_NEG_ZERO = F32(-0.0)
+
+
+@numba.njit(inline="always", **_JIT)
+def hebbian_decay_fma(p, h, w0, eta, lam):
+    """``plasticity.rules.hebbian_decay``, the same bits: ``f32(1 - lam) * p + f32(eta) * h``
+    with each product as fma(a, b, -0) (= round(a * b) for every input; fast on subnormal
+    p and h, which a float32 multiply is not, see ``controller.lanes_mul``)."""
+    decayed = fma_f32(F32(1.0 - lam), p, _NEG_ZERO)
+    return decayed + fma_f32(F32(eta), h, _NEG_ZERO)
+
+
+@numba.njit(**_JIT)
+def apply_rule(rule, p, h, w0, eta, lam):
+    """``rule(p, h, w0, eta, lam)``; ``rule=None`` is the published rule (as
+    ``hebbian_decay_fma``). (A compiled function passed as a value from inside njit code
+    is a pointer to a Python object, which numba will not cache on disk; None is a type,
+    pruned at compile time, so the kernels called with ``rule=None`` cache.)"""
+    if rule is None:
+        return hebbian_decay_fma(p, h, w0, eta, lam)
+    return rule(p, h, w0, eta, lam)
+
+
+@numba.njit(**_JIT)
 def think(plan, w, x, y, thinking_steps, h, post, pre, plastic):
     """T iterations of ``x <- tanh(W x)`` (y is scratch); with ``plastic``, also
     ``h += post * pre`` per edge. The final state ends up in the caller's ``x``."""
@@ -40,7 +101,7 @@ def think(plan, w, x, y, thinking_steps, h, post, pre, plastic):
         y[:] = x
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def first_argmax(x, outputs):
     """Index into ``outputs`` of the largest state; the first one on ties."""
     best = 0
@@ -50,11 +111,31 @@ def first_argmax(x, outputs):
     return best
 
 
-@numba.njit(cache=True)
-def rollout_points(rule, code, plan, w0, inputs, outputs, thinking_steps, etas, decays,
-                   protocols, plastic_points, states0, obs0, params1, params2, switch_step,
-                   max_steps, stats):
-    """Fill ``stats[point, episode, :]`` (see the module constants) for every pair."""
+@numba.njit(**_JIT)
+def rollout_points_scalar(
+    rule,
+    code,
+    plan,
+    w0,
+    inputs,
+    outputs,
+    thinking_steps,
+    etas,
+    decays,
+    protocols,
+    plastic_points,
+    states0,
+    obs0,
+    params1,
+    params2,
+    switch_step,
+    max_steps,
+    stats,
+):
+    """Fill ``stats[point, episode, :]`` for every pair, one episode after another.
+
+    plan: ``prepare_matvec`` of the network; w0: float32 weights in plan order.
+    """
     n = plan.meta[1]
     n_edges = w0.size
     post, pre = plan.post, plan.pre
@@ -100,7 +181,7 @@ def rollout_points(rule, code, plan, w0, inputs, outputs, thinking_steps, etas, 
                 if plastic and n_edges > 0 and (in_phase2 or not off_on):
                     change = 0.0
                     for e in range(n_edges):
-                        p_new = rule(p[e], h[e], w0[e], etas[i], decays[i])
+                        p_new = apply_rule(rule, p[e], h[e], w0[e], etas[i], decays[i])
                         delta = p_new - p[e]
                         w[e] += delta
                         p[e] = p_new
@@ -119,14 +200,349 @@ def rollout_points(rule, code, plan, w0, inputs, outputs, thinking_steps, etas, 
             stats[i, s, DW2] = dw2
 
 
-@numba.njit(cache=True)
-def rollout_hebbian_decay(code, plan, w0, inputs, outputs, thinking_steps, etas, decays,
-                          protocols, plastic_points, states0, obs0, params1, params2,
-                          switch_step, max_steps, stats):
-    """``rollout_points`` with the published rule compiled in (cacheable on disk)."""
-    rollout_points(hebbian_decay, code, plan, w0, inputs, outputs, thinking_steps, etas,
-                   decays, protocols, plastic_points, states0, obs0, params1, params2,
-                   switch_step, max_steps, stats)
+# --------------------------------------------------------------------------
+# The fast kernel: LANES episodes per block, in lockstep
+# --------------------------------------------------------------------------
+#
+# Batch arrays, block b, lane j (episode slot q = b * LANES + j):
+#   W[b*WB + k*LANES + j]   weight of plan edge k (k = E: the zero row),  WB = (E+1)*LANES
+#   X, Y[b*XB + r*LANES + j] accumulator rows (0..N-1 the state),          XB = rows*LANES
+#   P, H[b*EB + k*LANES + j] plastic part, Hebbian trace of edge k,         EB = E*LANES
+#   ETA, LAM, UPD (same layout) the slot's eta, lambda and "updates now" flag,
+#       repeated per edge so the update is one flat, vectorisable loop
+# and per slot: the episode's id (point * n_seeds + seed), env state, observation and
+# running statistics. Slots 0..active-1 hold running episodes; the last block's slots
+# beyond them compute on stale data that nothing reads.
 
 
-COMPILED_RULES = {"hebbian_decay": rollout_hebbian_decay}
+@numba.njit(**_JIT)
+def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_steps, trace):
+    """T thinking iterations of one block (X -> Y -> X ...), with the trace if asked.
+
+    FX, FY: magnitude flags of the rows of X and Y (``controller.lanes_row_flags``), which
+    pick the exact-and-fast multiply for products that may be subnormal.
+    """
+    n_edges = meta[1]
+    lanes_row_flags(X, xo, meta[0], FX, fo)  # the inputs were just written
+    if trace:
+        H[ho : ho + n_edges * LANES] = 0.0
+    for _ in range(thinking_steps):
+        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
+        if trace:  # H[k] += y[post] * x[pre], as the scalar kernel
+            for k in range(n_edges):
+                o = ho + k * LANES
+                post, pre = edges[2 * k], edges[2 * k + 1]
+                flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
+                if flags == 0:
+                    lanes_muladd(H, o, Y, xo + post, X, xo + pre, H, o)
+                elif flags & 4 == 0:
+                    lanes_muladd_small(H, o, Y, xo + post, X, xo + pre, H, o)
+                else:
+                    lanes_muladd_exact(H, o, Y, xo + post, X, xo + pre, H, o)
+        X, Y = Y, X
+        FX, FY = FY, FX
+
+
+@numba.njit(**_JIT)
+def _update_block(rule, W, wo, P, H, W0L, ETA, LAM, UPD, eo, n, change, absd):
+    """The rule on every (edge, lane) of a block (flat, so LLVM vectorises it), then the
+    per-lane sum of |delta| over edges in plan order (the scalar kernel's order)."""
+    for i in range(n):
+        p = P[eo + i]
+        p_new = apply_rule(rule, p, H[eo + i], W0L[i], ETA[eo + i], LAM[eo + i])
+        delta = p_new - p
+        u = UPD[eo + i] != 0
+        P[eo + i] = p_new if u else p
+        W[wo + i] = W[wo + i] + delta if u else W[wo + i]
+        absd[i] = abs(delta) if u else F32(0.0)
+    lanes_column_sums(change, absd, 0, n // LANES)
+
+
+@numba.njit(**_JIT)
+def _move_lane(
+    src,
+    dst,
+    n_rows_state,
+    n_edges,
+    plastic,
+    X,
+    W,
+    P,
+    ETA,
+    LAM,
+    UPD,
+    XB,
+    WB,
+    EB,
+    ids,
+    offon,
+    states,
+    obs,
+    acc,
+):
+    """Episode slot src takes over slot dst (src's data is left as it was)."""
+    bs, js = divmod(src, LANES)
+    bd, jd = divmod(dst, LANES)
+    for r in range(n_rows_state):
+        X[bd * XB + r * LANES + jd] = X[bs * XB + r * LANES + js]
+    for k in range(n_edges):
+        W[bd * WB + k * LANES + jd] = W[bs * WB + k * LANES + js]
+    if plastic:
+        for k in range(n_edges):
+            s = bs * EB + k * LANES + js
+            d = bd * EB + k * LANES + jd
+            P[d] = P[s]
+            ETA[d] = ETA[s]
+            LAM[d] = LAM[s]
+            UPD[d] = UPD[s]
+    ids[dst] = ids[src]
+    offon[dst] = offon[src]
+    states[dst] = states[src]
+    obs[dst] = obs[src]
+    acc[dst] = acc[src]
+
+
+# running statistics per slot (acc columns): the N_STATS outputs
+@numba.njit(**_JIT)
+def _run_batch(
+    rule,
+    plastic,
+    episode_ids,
+    code,
+    meta,
+    ops,
+    edges,
+    w0,
+    inputs,
+    outputs,
+    thinking_steps,
+    etas,
+    decays,
+    protocols,
+    states0,
+    obs0,
+    params1,
+    params2,
+    switch_step,
+    max_steps,
+    stats,
+):
+    """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``."""
+    n_seeds = states0.shape[0]
+    n = meta[0]
+    n_edges = meta[1]
+    n_rows = meta[2]
+    active = episode_ids.size
+    n_blocks = (active + LANES - 1) // LANES
+    slots = n_blocks * LANES
+    WB = (n_edges + 1) * LANES
+    XB = n_rows * LANES
+    EB = n_edges * LANES
+    trace = plastic and n_edges > 0
+
+    W = aligned_zeros(n_blocks * WB, F32)
+    for b in range(n_blocks):
+        for k in range(n_edges):
+            W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
+    X = aligned_zeros(n_blocks * XB, F32)
+    Y = aligned_zeros(n_blocks * XB, F32)
+    FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)  # row magnitude flags of X and Y
+    FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    nb_plastic = n_blocks if trace else 0
+    P = aligned_zeros(nb_plastic * EB, F32)
+    H = aligned_zeros(nb_plastic * EB, F32)
+    ETA = aligned_zeros(nb_plastic * EB, np.float64)
+    LAM = aligned_zeros(nb_plastic * EB, np.float64)
+    UPD = aligned_zeros(nb_plastic * EB, np.uint8)
+    W0L = aligned_zeros(EB, F32)
+    for k in range(n_edges):
+        W0L[k * LANES : (k + 1) * LANES] = w0[k]
+    absd = aligned_zeros(EB, F32)
+    change = np.zeros(LANES)
+
+    ids = np.zeros(slots, dtype=np.int64)
+    offon = np.zeros(slots, dtype=np.bool_)
+    states = np.empty((slots, states0.shape[1]))
+    obs = np.empty((slots, obs0.shape[1]), dtype=F32)
+    acc = np.zeros((slots, N_STATS))
+    for q in range(slots):
+        episode = episode_ids[min(q, active - 1)]  # spare slots copy the last episode
+        point, seed = divmod(episode, n_seeds)
+        ids[q] = episode
+        offon[q] = protocols[point] == OFF_ON
+        states[q] = states0[seed]
+        obs[q] = obs0[seed]
+        if trace:
+            b, j = divmod(q, LANES)
+            for k in range(n_edges):
+                o = b * EB + k * LANES + j
+                ETA[o] = etas[point]
+                LAM[o] = decays[point]
+                UPD[o] = not offon[q]
+    done = np.zeros(slots, dtype=np.bool_)
+
+    for t in range(1, max_steps + 1):
+        if active == 0:
+            break
+        in_phase2 = t >= switch_step
+        if trace and t == switch_step:  # OFF->ON: from now on every episode updates
+            UPD[:] = 1
+        for q in range(active):
+            base = (q // LANES) * XB + q % LANES
+            for k in range(inputs.size):
+                X[base + inputs[k] * LANES] = obs[q, k]
+        blocks = (active + LANES - 1) // LANES
+        for b in range(blocks):
+            updates = False
+            if trace:
+                for q in range(b * LANES, min((b + 1) * LANES, active)):
+                    updates = updates or in_phase2 or not offon[q]
+            _think_block(
+                ops,
+                meta,
+                edges,
+                W,
+                b * WB,
+                X,
+                Y,
+                b * XB,
+                FX,
+                FY,
+                b * n_rows,
+                H,
+                b * EB,
+                thinking_steps,
+                updates,
+            )
+        if thinking_steps % 2 == 1:
+            X, Y = Y, X  # the final states are in Y
+        params = params2 if in_phase2 else params1
+        for q in range(active):
+            base = (q // LANES) * XB + q % LANES
+            best = 0
+            for k in range(1, outputs.size):  # first_argmax
+                if X[base + outputs[k] * LANES] > X[base + outputs[best] * LANES]:
+                    best = k
+            terminated = env_step(code, states[q], best, params)
+            env_observe(code, states[q], obs[q])
+            reward = env_reward(code, terminated)
+            acc[q, TOTAL] += reward
+            acc[q, LENGTH] = t
+            if not in_phase2:
+                acc[q, PHASE1] += reward
+                acc[q, PHASE1_LENGTH] = t
+            done[q] = terminated or t >= max_steps
+        if trace:
+            for b in range(blocks):
+                updates = False
+                for q in range(b * LANES, min((b + 1) * LANES, active)):
+                    updates = updates or in_phase2 or not offon[q]
+                if not updates:
+                    continue
+                _update_block(rule, W, b * WB, P, H, W0L, ETA, LAM, UPD, b * EB, EB, change, absd)
+                for q in range(b * LANES, min((b + 1) * LANES, active)):
+                    if in_phase2:
+                        acc[q, DW2] += change[q % LANES] / n_edges
+                    elif not offon[q]:
+                        acc[q, DW1] += change[q % LANES] / n_edges
+        # finished episodes: report, then refill their slots from the end
+        q = 0
+        while q < active:
+            if not done[q]:
+                q += 1
+                continue
+            point, seed = divmod(ids[q], n_seeds)
+            for m in range(N_STATS):
+                stats[point, seed, m] = acc[q, m]
+            active -= 1
+            if q != active:
+                _move_lane(
+                    active,
+                    q,
+                    n,
+                    n_edges,
+                    trace,
+                    X,
+                    W,
+                    P,
+                    ETA,
+                    LAM,
+                    UPD,
+                    XB,
+                    WB,
+                    EB,
+                    ids,
+                    offon,
+                    states,
+                    obs,
+                    acc,
+                )
+                done[q] = done[active]
+
+
+@numba.njit(**_JIT)
+def rollout_points(
+    rule,
+    code,
+    meta,
+    ops,
+    edges,
+    w0,
+    inputs,
+    outputs,
+    thinking_steps,
+    etas,
+    decays,
+    protocols,
+    plastic_points,
+    states0,
+    obs0,
+    params1,
+    params2,
+    switch_step,
+    max_steps,
+    stats,
+):
+    """Fill ``stats[point, episode, :]`` (see the module constants) for every pair.
+
+    meta, ops, edges: ``prepare_lanes`` of the network's plan; w0: float32 weights in plan
+    order. Plastic and frozen points run as two lockstep batches.
+    """
+    n_seeds = states0.shape[0]
+    for plastic in (False, True):
+        count = 0
+        for i in range(etas.size):
+            if plastic_points[i] == plastic:
+                count += n_seeds
+        if count == 0:
+            continue
+        ids = np.empty(count, dtype=np.int64)
+        m = 0
+        for i in range(etas.size):
+            if plastic_points[i] == plastic:
+                for s in range(n_seeds):
+                    ids[m] = i * n_seeds + s
+                    m += 1
+        _run_batch(
+            rule,
+            plastic,
+            ids,
+            code,
+            meta,
+            ops,
+            edges,
+            w0,
+            inputs,
+            outputs,
+            thinking_steps,
+            etas,
+            decays,
+            protocols,
+            states0,
+            obs0,
+            params1,
+            params2,
+            switch_step,
+            max_steps,
+            stats,
+        )

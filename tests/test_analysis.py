@@ -25,15 +25,33 @@ EPISODE_GAINS = {
 }
 
 
-def rows_for(net, stratum, base, gains, grid=GRID, variant=None, switch=None,
-             protocol="always", lengths=None, dw=None):
+def rows_for(
+    net,
+    stratum,
+    base,
+    gains,
+    grid=GRID,
+    variant=None,
+    switch=None,
+    protocol="always",
+    lengths=None,
+    dw=None,
+):
     out = []
     for (eta, decay), g in zip(grid, gains, strict=True):
         g = np.asarray(g, dtype=float)
-        row = {"network_id": net, "stratum": stratum, "eta": eta, "decay": decay,
-               "rewards": list(base + g), "baseline_rewards": [base] * len(g),
-               "variant": variant, "switch_step": switch, "protocol": protocol,
-               "source": "morphonas"}
+        row = {
+            "network_id": net,
+            "stratum": stratum,
+            "eta": eta,
+            "decay": decay,
+            "rewards": list(base + g),
+            "baseline_rewards": [base] * len(g),
+            "variant": variant,
+            "switch_step": switch,
+            "protocol": protocol,
+            "source": "morphonas",
+        }
         if lengths is not None:
             row["lengths"], row["baseline_lengths"] = lengths
         if dw is not None:
@@ -59,8 +77,9 @@ def base_rows():
 def sweep():
     rows = base_rows()
     rows += rows_for(4, "perfect", 500.0, [[0] * 4] * 6)  # all gains zero
-    rows += rows_for(5, "low_mid", 250.0, [[5] * 4, [7] * 4, [0] * 4, [0] * 4,
-                                           [-1, -3, -1, -3], [1] * 4])  # one network
+    rows += rows_for(
+        5, "low_mid", 250.0, [[5] * 4, [7] * 4, [0] * 4, [0] * 4, [-1, -3, -1, -3], [1] * 4]
+    )  # one network
     # listed out of grid order and strata out of spec order: results must not depend on it
     return frame(rows[::-1])
 
@@ -184,8 +203,12 @@ def test_cohens_d_sign_and_identical_networks():
     # Hebbian better; every network identical, so any resample is the same data: CI = d
     rows = []
     for net in range(4):
-        rows += rows_for(net, "near_perfect", 460.0, [[-8, -6, -8, -6], [-4] * 4, [0] * 4,
-                                                      [0] * 4, [3] * 4, [5, 1, 5, 1]])
+        rows += rows_for(
+            net,
+            "near_perfect",
+            460.0,
+            [[-8, -6, -8, -6], [-4] * 4, [0] * 4, [0] * 4, [3] * 4, [5, 1, 5, 1]],
+        )
     h = one(A.cohens_d(frame(rows), n_boot=100), stratum="near_perfect")
     anti = np.concatenate([[-7.0, -4.0]] * 4)
     hebb = np.concatenate([[3.0, 3.0]] * 4)
@@ -250,18 +273,34 @@ def dw_rule(eta):
     return [1.0, 1.0, 7.0], [2.0, 2.0, 0.0]
 
 
-def ns_frame(oracle_gains, variant="heavy_pole", switch=200, protocol="always",
-             extra_point=True):
+def ns_frame(oracle_gains, variant="heavy_pole", switch=200, protocol="always", extra_point=True):
     rows = []
     for net, og in oracle_gains.items():
         gains = [[og] * 3, [og - 1] * 3, [0] * 3, [0] * 3, [-3] * 3, [-4] * 3]
-        rows += rows_for(net, "high_mid", BASE[net], gains, variant=variant, switch=switch,
-                         protocol=protocol, lengths=([500, 200, 150], [500, 500, 500]),
-                         dw=dw_rule)
+        rows += rows_for(
+            net,
+            "high_mid",
+            BASE[net],
+            gains,
+            variant=variant,
+            switch=switch,
+            protocol=protocol,
+            lengths=([500, 200, 150], [500, 500, 500]),
+            dw=dw_rule,
+        )
         if extra_point:  # not in the static sweep: must not count for the premium
-            rows += rows_for(net, "high_mid", BASE[net], [[999] * 3], grid=[(-0.2, 0.0)],
-                             variant=variant, switch=switch, protocol=protocol,
-                             lengths=([500, 200, 150], [500] * 3), dw=dw_rule)
+            rows += rows_for(
+                net,
+                "high_mid",
+                BASE[net],
+                [[999] * 3],
+                grid=[(-0.2, 0.0)],
+                variant=variant,
+                switch=switch,
+                protocol=protocol,
+                lengths=([500, 200, 150], [500] * 3),
+                dw=dw_rule,
+            )
     return frame(rows)
 
 
@@ -306,10 +345,15 @@ def dose_frame():
     for switch, scale in ((100, 1.0), (200, 2.0), (300, 4.0)):
         for net in (1, 2, 3):
             gains = [[scale * net] * 2, [0] * 2, [0] * 2, [0] * 2, [-1] * 2, [-1] * 2]
-            rows += rows_for(net, "high_mid", 400.0, gains, variant="heavy_pole",
-                             switch=switch)
-        rows += rows_for(7, "perfect", 490.0, [[10.0 / scale] * 2] + [[0] * 2] * 5,
-                         variant="heavy_pole", switch=switch)
+            rows += rows_for(net, "high_mid", 400.0, gains, variant="heavy_pole", switch=switch)
+        rows += rows_for(
+            7,
+            "perfect",
+            490.0,
+            [[10.0 / scale] * 2] + [[0] * 2] * 5,
+            variant="heavy_pole",
+            switch=switch,
+        )
     return frame(rows)
 
 
@@ -325,8 +369,9 @@ def test_dose_response_monotone():
 
 
 def test_competence_rates():
-    dev = pd.DataFrame({"stratum": ["weak"] * 95 + ["low_mid"] * 3 + ["perfect"] * 2,
-                        "source": "morphonas"})
+    dev = pd.DataFrame(
+        {"stratum": ["weak"] * 95 + ["low_mid"] * 3 + ["perfect"] * 2, "source": "morphonas"}
+    )
     rnd = pd.DataFrame({"stratum": ["weak"] * 994 + ["high_mid"] * 6, "source": "random"})
     t = A.competence_rates(dev, rnd).set_index("pool")
     assert t.loc["developmental", "competent_fraction"] == 0.05
@@ -343,10 +388,21 @@ def acrobot_frame():
         for (eta, decay), lens in zip(grid, (b_len, o_len), strict=True):
             r = -np.array(lens, float) + 1  # reward -(L - 1) per episode
             b = -np.array(b_len, float) + 1
-            rows.append({"network_id": net, "stratum": "high_mid", "eta": eta,
-                         "decay": decay, "rewards": list(r), "baseline_rewards": list(b),
-                         "lengths": lens, "baseline_lengths": b_len, "variant": "link_mass",
-                         "switch_step": 50, "protocol": "always"})
+            rows.append(
+                {
+                    "network_id": net,
+                    "stratum": "high_mid",
+                    "eta": eta,
+                    "decay": decay,
+                    "rewards": list(r),
+                    "baseline_rewards": list(b),
+                    "lengths": lens,
+                    "baseline_lengths": b_len,
+                    "variant": "link_mass",
+                    "switch_step": 50,
+                    "protocol": "always",
+                }
+            )
     return frame(rows)
 
 
@@ -379,11 +435,13 @@ def test_figures(sweep, tmp_path):
     assert_png(F.cohens_d_figure(t, tmp_path / "d.png"))
     assert_png(F.oracle_eta_figure(A.oracle_eta_distribution(sweep), tmp_path / "e.png"))
     _, prem = A.adaptation_premium(ns_frame({1: 30, 2: 40, 3: 20}), frame(base_rows()))
-    _, prem2 = A.adaptation_premium(ns_frame({1: 10, 2: 45, 3: 20}, variant="gravity_2x"),
-                                    frame(base_rows()))
+    _, prem2 = A.adaptation_premium(
+        ns_frame({1: 10, 2: 45, 3: 20}, variant="gravity_2x"), frame(base_rows())
+    )
     assert_png(F.adaptation_premium_figure(pd.concat([prem, prem2]), tmp_path / "p.png"))
-    assert_png(F.unsolved_figure(A.unsolved_fraction(acrobot_frame()), tmp_path / "u.png",
-                                 switch_step=50))
+    assert_png(
+        F.unsolved_figure(A.unsolved_fraction(acrobot_frame()), tmp_path / "u.png", switch_step=50)
+    )
     gains, _ = A.dose_response(ns_frame({1: 30, 2: 40, 3: 20}))
     assert_png(F.dose_response_figure(gains, tmp_path / "r.png"))
     assert F.stars(1e-4) == "***" and F.stars(0.2) == "ns" and F.stars(float("nan")) == ""
@@ -397,14 +455,23 @@ def test_analyze_driver(sweep, tmp_path):
     ns = ns_frame({1: 30, 2: 40, 3: 20})
     off_on = ns_frame({1: 15, 2: 30, 3: 0}, protocol="off_on", extra_point=False)
     pool = pa.Table.from_pydict(
-        {f.name: [None] * 10 for f in POOL_SCHEMA}, schema=POOL_SCHEMA).to_pandas()
+        {f.name: [None] * 10 for f in POOL_SCHEMA}, schema=POOL_SCHEMA
+    ).to_pandas()
     pool["stratum"] = ["weak"] * 8 + ["perfect", "low_mid"]
     pool["source"] = ["random"] * 5 + ["morphonas"] * 5
-    m = A.analyze({"primary": sweep, "static": static, "ns": ns, "off_on": off_on,
-                   "dose": dose_frame()},
-                  tmp_path, pools={"all": pool}, n_boot=20,
-                  roles={"static": "static", "nonstationary": "ns", "off_on": "off_on",
-                         "always": "ns", "unsolved": "ns"})
+    m = A.analyze(
+        {"primary": sweep, "static": static, "ns": ns, "off_on": off_on, "dose": dose_frame()},
+        tmp_path,
+        pools={"all": pool},
+        n_boot=20,
+        roles={
+            "static": "static",
+            "nonstationary": "ns",
+            "off_on": "off_on",
+            "always": "ns",
+            "unsolved": "ns",
+        },
+    )
     assert m["primary.high_mid.oracle_gain"] == pytest.approx(25.0)
     assert m["primary.high_mid.regret"] == pytest.approx(1 - (40 / 3) / 25)
     assert m["primary.perfect.regret"] == 1.0
@@ -422,9 +489,18 @@ def test_analyze_driver(sweep, tmp_path):
     strata = pd.read_csv(tmp_path / "tables" / "strata.csv")
     row = strata[(strata.sweep == "primary") & (strata.stratum == "high_mid")].iloc[0]
     assert row.oracle_gain == pytest.approx(25.0) and row.harm_rate == pytest.approx(5 / 12)
-    for name in ("points", "oracle_eta", "network_oracle", "adaptation_premium",
-                 "weight_change", "off_on_retention", "unsolved", "competence",
-                 "dose_response", "dose_response_spearman"):
+    for name in (
+        "points",
+        "oracle_eta",
+        "network_oracle",
+        "adaptation_premium",
+        "weight_change",
+        "off_on_retention",
+        "unsolved",
+        "competence",
+        "dose_response",
+        "dose_response_spearman",
+    ):
         assert (tmp_path / "tables" / f"{name}.csv").stat().st_size > 50, name
     report = (tmp_path / "report.md").read_text()
     assert "+25.0" in report and "46.7%" in report  # oracle gain and regret of high_mid
@@ -487,10 +563,23 @@ def test_ragged_and_null_cells():
 def test_conditions_are_separate():
     rows = []
     for variant, g in (("heavy_pole", 10.0), ("gravity_2x", 30.0)):
-        rows += rows_for(1, "high_mid", 400.0, [[g] * 2, [0] * 2], grid=GRID[1:3],
-                         variant=variant, switch=200)
-        rows += rows_for(1, "high_mid", 400.0, [[g] * 2, [0] * 2], grid=GRID[1:3],
-                         variant=variant, switch=200, protocol="off_on")
+        rows += rows_for(
+            1, "high_mid", 400.0, [[g] * 2, [0] * 2], grid=GRID[1:3], variant=variant, switch=200
+        )
+        rows += rows_for(
+            1,
+            "high_mid",
+            400.0,
+            [[g] * 2, [0] * 2],
+            grid=GRID[1:3],
+            variant=variant,
+            switch=200,
+            protocol="off_on",
+        )
     t = A.oracle_summary(frame(rows)).set_index("condition")["oracle_gain"].to_dict()
-    assert t == {"gravity_2x_s200": 30.0, "gravity_2x_s200_off_on": 30.0,
-                 "heavy_pole_s200": 10.0, "heavy_pole_s200_off_on": 10.0}
+    assert t == {
+        "gravity_2x_s200": 30.0,
+        "gravity_2x_s200_off_on": 30.0,
+        "heavy_pole_s200": 10.0,
+        "heavy_pole_s200_off_on": 10.0,
+    }

@@ -1,25 +1,40 @@
-"""The compiled controller step against the plain NumPy float32 reference, bit for bit."""
+"""The compiled controller against what the reference computes, bit for bit.
+
+The reference (spec sections 3, 8; established on the golden episodes): ``W @ x`` as
+NumPy float32 with a C-ordered W (OpenBLAS sgemv_t), or the sequential CSR sum for
+N >= 256 and E < 16 N; then tanh in float64 rounded once to float32.
+"""
 
 import math
 
 import numpy as np
 import pytest
 from morphoplast.controller import (
+    LANES,
     MAX_DENSE_N,
     REFERENCE_W_ORDER,
+    check_numpy_matches_reference,
     dense_weights,
+    lanes_iteration,
+    lanes_muladd,
+    lanes_muladd_exact,
+    lanes_muladd_small,
+    lanes_row_flags,
+    lanes_tanh,
     matvec_f32,
     matvec_f32_raw,
     matvec_numpy,
     matvec_tanh,
     matvec_tanh_numpy,
     matvec_tanh_raw,
+    prepare_lanes,
     prepare_matvec,
-    tanh_f32,
     tanh_inplace,
+    tanh_numpy,
+    tanh_reference,
     uses_sequential_sum,
 )
-from morphoplast.controller_blas import sgemv_n_row, sgemv_t_row
+from morphoplast.controller_blas import sgemv_t_row
 from numba import njit
 
 F32 = np.float32
@@ -30,9 +45,22 @@ def bits(a):
 
 
 @njit(cache=True)
+def _glibc_tanh(xs, out):
+    """The reference's tanh, np.float32(math.tanh(np.float64(x))), in a loop."""
+    for i in range(xs.shape[0]):
+        out[i] = np.float32(math.tanh(np.float64(xs[i])))
+
+
+def glibc_tanh(xs):
+    out = np.empty_like(xs)
+    _glibc_tanh(xs, out)
+    return out
+
+
+@njit(cache=True)
 def _tanh_scalar(xs, out):
     for i in range(xs.shape[0]):
-        out[i] = tanh_f32(xs[i])
+        out[i] = tanh_reference(xs[i])
 
 
 @njit(cache=True)
@@ -52,9 +80,11 @@ def _product(plan, w_caller, X):
 # tanh
 # --------------------------------------------------------------------------
 
+IDENT, SMALL, SAT = 0x39000000, 0x3D800000, 0x4111999A  # 2^-13, 2^-4, 9.1f: range edges
+
 
 def _tanh_probe_bits():
-    # every 61st of all 2^32 patterns (~70M, both signs, denormals, inf, nan)
+    # every 61st of all 2^32 patterns (~70M, both signs, subnormals, inf, nan)
     sample = np.arange(0, 1 << 32, 61, dtype=np.uint64).astype(np.uint32)
     special = np.array(
         [
@@ -67,10 +97,6 @@ def _tanh_probe_bits():
             0x800000,
             0x3F800000,
             0xBF800000,
-            0x41100000,
-            0x41100001,
-            0x7F000000,
-            0x7F000001,
             0x7F7FFFFF,
             0xFF7FFFFF,
             0x7F800000,
@@ -82,17 +108,15 @@ def _tanh_probe_bits():
         ],
         dtype=np.uint32,
     )
-    # every breakpoint of the table, and its neighbours
-    edges = (
-        np.arange(0x3D400000, 0x41200000, 0x200000, dtype=np.int64)[:, None] + np.arange(-2, 3)
-    ).ravel()
+    # 2000 patterns around each edge between the computation ranges
+    edges = (np.array([IDENT, SMALL, SAT], np.int64)[:, None] + np.arange(-1000, 1000)).ravel()
     edges = np.concatenate([edges, edges | 0x80000000]).astype(np.uint32)
     return np.concatenate([sample, special, edges])
 
 
-def test_tanh_matches_numpy_on_bit_pattern_sample():
+def test_tanh_reference_equals_glibc_on_bit_pattern_sample():
     xs = _tanh_probe_bits().view(np.float32)
-    ref = bits(np.tanh(xs))
+    ref = bits(glibc_tanh(xs))
     scalar = np.empty_like(xs)
     _tanh_scalar(xs, scalar)
     vector = xs.copy()
@@ -101,36 +125,85 @@ def test_tanh_matches_numpy_on_bit_pattern_sample():
     assert np.count_nonzero(bits(vector) != ref) == 0
 
 
+def test_tanh_reference_every_float_at_the_top_of_the_vector_range():
+    """Every float32 in [2^-6, 2^-4] (both signs), where the lane kernel's float32 path has
+    its largest corrections. (Checked offline: all 2^32 patterns, scalar and lanes.)"""
+    b = np.arange(SMALL - (2 << 23), SMALL + 1, dtype=np.int64)
+    xs = np.concatenate([b, b | 0x80000000]).astype(np.uint32).view(np.float32)
+    got = xs.copy()
+    tanh_inplace(got)
+    assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
+
+
+def test_tanh_numpy_float64_is_the_reference_tanh():
+    xs = np.random.default_rng(3).normal(0, 1, 1_000_000).astype(np.float32)
+    xs *= F32(10) ** np.random.default_rng(4).integers(-9, 2, xs.size).astype(np.float32)
+    assert np.array_equal(bits(tanh_numpy(xs)), bits(glibc_tanh(xs)))
+
+
+@njit(cache=True)
+def _lanes_tanh(a, offset):
+    return lanes_tanh(a, offset)
+
+
+def test_lanes_tanh_leaves_only_flagged_lanes_for_the_caller():
+    rng = np.random.default_rng(5)
+    flagged_total = 0
+    for _ in range(200):
+        x = (rng.normal(0, 1, LANES) * F32(10) ** rng.integers(-12, 1, LANES)).astype(np.float32)
+        y = x.copy()
+        mask = _lanes_tanh(y, 0)
+        flagged = (mask >> np.arange(LANES)) & 1 == 1
+        ref = glibc_tanh(x)
+        assert np.array_equal(bits(y[flagged]), bits(x[flagged]))  # untouched
+        assert np.array_equal(bits(y[~flagged]), bits(ref[~flagged]))
+        flagged_total += flagged.sum()
+    assert flagged_total <= 2  # only near-midpoint arguments (a few in a million) and NaN
+    x = np.array([np.nan, 1.0, -20.0, np.inf, -0.5, 3e-3, 1e-30, 0.0] * 2, np.float32)
+    y = x.copy()
+    mask = _lanes_tanh(y, 0)
+    assert mask & 0xFFFF == 0b0000000100000001  # just the NaNs
+    assert np.array_equal(bits(y[1:8]), bits(glibc_tanh(x[1:8])))
+
+
 def test_tanh_inplace_every_length_and_offset():
     rng = np.random.default_rng(1)
     for n in range(0, 70):
-        x = np.tanh(rng.normal(0, 3, n + 3)).astype(np.float32)[3:] * F32(4)
+        x = (rng.normal(0, 1, n + 3) * 10.0 ** rng.uniform(-6, 1, n + 3)).astype(np.float32)[3:]
         y = x.copy()
         tanh_inplace(y)
-        assert np.array_equal(bits(y), bits(np.tanh(x)))
+        assert np.array_equal(bits(y), bits(glibc_tanh(x)))
 
 
-def test_tanh_without_fma_differs():
-    """Teeth: the same polynomial with separately rounded mul+add is NOT np.tanh."""
-    from morphoplast.controller import _TANH_LUT
+@njit(cache=True)
+def _tanh_small_unguarded(xs, out):
+    """The float32 computation of the [2^-13, 2^-4) range, without the midpoint check."""
+    c3, c5, c7, c9 = (
+        np.float32(-1 / 3),
+        np.float32(2 / 15),
+        np.float32(-17 / 315),
+        np.float32(62 / 2835),
+    )
+    for i in range(xs.shape[0]):
+        x = xs[i]
+        x2 = x * x
+        out[i] = x + x * (x2 * (((c9 * x2 + c7) * x2 + c5) * x2 + c3))
 
+
+def test_tanh_teeth_numpy_float32_and_the_unguarded_fast_path_differ():
+    """np.tanh in float32 (the SIMD tanh) is not the reference's tanh, and the fast float32
+    range needs its midpoint check."""
     xs = np.random.default_rng(2).uniform(-4, 4, 200_000).astype(np.float32)
-    ix = bits(xs).astype(np.int64)
-    k = np.clip((ix & 0x7FE00000) - 0x3D400000, 0, 0x3E00000) >> 21
-    lut = _TANH_LUT
-    y = np.abs(xs) - lut[0, k]
-    r = lut[7, k] * y + lut[6, k]
-    for m in (5, 4, 3, 2, 1):
-        r = r * y + lut[m, k]
-    r = np.copysign(r, xs)
-    assert np.count_nonzero(bits(r) != bits(np.tanh(xs))) > 1000
-    # and libm tanh rounded to float32 is not it either
-    libm = np.array([math.tanh(float(v)) for v in xs[:20000]], dtype=np.float32)
-    assert np.count_nonzero(bits(libm) != bits(np.tanh(xs[:20000]))) > 0
+    assert np.count_nonzero(bits(np.tanh(xs)) != bits(glibc_tanh(xs))) > 1000
+    b = np.arange(IDENT, SMALL, 7, dtype=np.int64).astype(np.uint32)
+    xs = b.view(np.float32)
+    fast = np.empty_like(xs)
+    _tanh_small_unguarded(xs, fast)
+    assert np.count_nonzero(bits(fast) != bits(glibc_tanh(xs))) > 0
 
 
 # --------------------------------------------------------------------------
-# BLAS-order emulation vs numpy's W @ x
+# sgemv_t emulation vs numpy's W @ x
 # --------------------------------------------------------------------------
 
 
@@ -179,20 +252,16 @@ def _random_network(rng, n, kind):
     return post, pre, w
 
 
-ORDERS = pytest.mark.parametrize("order", ["C", "F"])  # sgemv_t, sgemv_n
-
-
-@ORDERS
-def test_blas_order_fuzz_every_n(order):
+def test_blas_order_fuzz_every_n():
     """Every N in 1..450, every row, sparse / full-row / dense patterns."""
-    rng = np.random.default_rng(1234 if order == "C" else 4321)
+    rng = np.random.default_rng(1234)
     n_cases = 0
     for n in range(1, 451):
         for kind in ("sparse", "rows", "dense"):
             post, pre, w = _random_network(rng, n, kind)
-            plan = prepare_matvec(n, post, pre, dense_order=True, w_order=order)
-            W = dense_weights(n, post, pre, w, order=order)
-            assert W.flags[f"{order}_CONTIGUOUS"]
+            plan = prepare_matvec(n, post, pre, dense_order=True)
+            W = dense_weights(n, post, pre, w)
+            assert W.flags["C_CONTIGUOUS"]
             X = _random_x(rng, n, 4)
             got = _product(plan, w, X)
             ref = np.stack([W @ x for x in X])
@@ -202,27 +271,25 @@ def test_blas_order_fuzz_every_n(order):
     assert n_cases == 450 * 3 * 4
 
 
-@ORDERS
-def test_blas_order_adversarial_cancellation(order):
+def test_blas_order_adversarial_cancellation():
     """x = 1 and weights +-2^24, +-1: each sum reveals how terms were grouped."""
     rng = np.random.default_rng(77)
     for n in list(range(1, 60)) + [63, 64, 65, 66, 67, 100, 129, 175, 258, 420]:
-        W = np.zeros((n, n), np.float32, order=order)
+        W = np.zeros((n, n), np.float32)
         for i in range(n):
             cols = rng.choice(n, size=min(n, 4), replace=False)
             W[i, cols] = rng.choice([2.0**24, -(2.0**24), 1.0, -1.0, 3.0], size=cols.size)
         post, pre = np.nonzero(W)
-        plan = prepare_matvec(n, post, pre, dense_order=True, w_order=order)
+        plan = prepare_matvec(n, post, pre, dense_order=True)
         x = np.ones(n, np.float32)
         got = np.empty(n, np.float32)
         matvec_f32(plan, W[post, pre][plan.edge_order], x, got)  # the plan form
         assert np.array_equal(bits(got), bits(W @ x)), n
 
 
-@ORDERS
-def test_blas_order_empty_rows_and_no_edges(order):
+def test_blas_order_empty_rows_and_no_edges():
     for n in (1, 4, 5, 9, 33, 50):
-        plan = prepare_matvec(n, [], [], dense_order=True, w_order=order)
+        plan = prepare_matvec(n, [], [], dense_order=True)
         x = np.ones(n, np.float32)
         out = np.full(n, np.nan, np.float32)
         matvec_tanh(plan, np.zeros(0, np.float32), x, out)
@@ -239,17 +306,6 @@ def test_row_layout_structure():
     assert not fused and rem == 20
     assert list(lanes) == [0, 1, 2, 3] + [0, 1, 2, 3, 4, 5, 6, 7] * 2
     assert sgemv_t_row(3, 2)[2] == 0  # N=3 last row: all three columns through the C tail
-
-    group, lane = sgemv_n_row(48, 7)  # N <= 48: one fma chain over all columns
-    assert not group.any() and not lane.any()
-    group, lane = sgemv_n_row(55, 3)  # NB = 52: rows 0..3 two accumulators per block
-    assert list(group) == [0] * 8 + [1] * 8 + [2] * 8 + [3] * 8 + [4] * 8 + [5] * 8 + [6] * 4 + [
-        7
-    ] * 2 + [8]
-    assert list(lane[:8]) == [0, 1] * 4 and list(lane[48:]) == [0, 1, 0, 1, 0, 0, 0]
-    group, lane = sgemv_n_row(55, 20)  # a 16-row block: one accumulator
-    assert not lane.any()
-    assert not sgemv_n_row(55, 53)[0].any()  # tail rows: one chain over all columns
     with pytest.raises(ValueError):
         sgemv_t_row(MAX_DENSE_N + 1, 0)
 
@@ -257,23 +313,21 @@ def test_row_layout_structure():
 def test_wrong_orders_differ():
     """Teeth: plausible wrong orders are caught by the same comparison."""
     rng = np.random.default_rng(5)
-    differs = {"sequential": 0, "other layout": 0}
+    differs = {"sequential": 0, "F-ordered W": 0}
     for n in (20, 64, 100, 175):
         for _ in range(5):
             post, pre, w = _random_network(rng, n, "dense")
             X = _random_x(rng, n, 4)
-            for order, other in (("C", "F"), ("F", "C")):
-                W = dense_weights(n, post, pre, w, order=order)
-                ref = bits(np.stack([W @ x for x in X]))
-                seq = _product(prepare_matvec(n, post, pre, dense_order=False), w, X)
-                wrong = _product(prepare_matvec(n, post, pre, True, w_order=other), w, X)
-                differs["sequential"] += int(np.count_nonzero(bits(seq) != ref))
-                differs["other layout"] += int(np.count_nonzero(bits(wrong) != ref))
-    assert differs["sequential"] > 0 and differs["other layout"] > 0
+            ref = bits(np.stack([dense_weights(n, post, pre, w) @ x for x in X]))
+            seq = _product(prepare_matvec(n, post, pre, dense_order=False), w, X)
+            fortran = np.stack([dense_weights(n, post, pre, w, order="F") @ x for x in X])
+            differs["sequential"] += int(np.count_nonzero(bits(seq) != ref))
+            differs["F-ordered W"] += int(np.count_nonzero(bits(fortran) != ref))
+    assert differs["sequential"] > 0 and differs["F-ordered W"] > 0
 
     # Fusing the mul+add kernels (rows of sgemv_kernel_4x2 / 4x1) is also wrong.
     n = 23  # rows 20, 21 -> 4x2, row 22 -> 4x1
-    plan = prepare_matvec(n, *np.nonzero(np.ones((n, n))), dense_order=True, w_order="C")
+    plan = prepare_matvec(n, *np.nonzero(np.ones((n, n))), dense_order=True)
     code = plan.code.copy()
     code[3] = code[4]  # e_fused = e_main: every lane edge through fma
     hits = 0
@@ -288,47 +342,87 @@ def test_wrong_orders_differ():
     assert hits > 0
 
 
-@njit(cache=True)
-def _think(plan, w, x, out, n_think):
-    for _ in range(n_think):
-        matvec_tanh(plan, w, x, out)
-        x[:] = out
+def test_numpy_on_this_machine_matches_the_reference():
+    check_numpy_matches_reference()
 
 
-def test_reference_w_order_reproduces_published_cartpole_episodes():
-    """Why REFERENCE_W_ORDER is "F": on CartPole network 92896 the published
-    rewards of seeds #9 and #16 come out of numpy's sgemv_n (F-ordered W), not
-    of sgemv_t (C-ordered W); the other 399 golden networks agree with both."""
-    gym = pytest.importorskip("gymnasium")
+# --------------------------------------------------------------------------
+# The golden episodes pin the reference's semantics down
+# --------------------------------------------------------------------------
+
+
+def _numpy_episode(net, env, seed, order, tanh, eta=0.0, decay=0.0):
+    """One episode of the reference controller in plain NumPy (W in memory order ``order``)."""
+    n = net.n_neurons
+    w0 = net.weight.astype(np.float32)
+    w, p = w0.copy(), np.zeros_like(w0)
+    x = np.zeros(n, np.float32)
+    obs, _ = env.reset(seed=seed)
+    total = 0.0
+    while True:
+        x[net.inputs] = np.asarray(obs, np.float32)
+        W = dense_weights(n, net.post, net.pre, w, order=order)
+        h = np.zeros_like(w0)
+        for _ in range(net.thinking_steps):
+            y = tanh(W @ x)
+            h += y[net.post] * x[net.pre]
+            x = y
+        obs, reward, terminated, truncated, _ = env.step(int(np.argmax(x[net.outputs])))
+        total += reward
+        if eta:
+            p_new = np.float32(1.0 - decay) * p + np.float32(eta) * h
+            w = w + (p_new - p)
+            p = p_new
+        if terminated or truncated:
+            return total
+
+
+GOLDEN_CASES = [
+    # (network id, golden file, which episodes, eta, decay)
+    (92896, "cartpole_networks", "pool #9, #16", 0.0, 0.0),
+    (181585, "cartpole_plastic", "seed 54", 0.0, 0.0),
+    (119087, "cartpole_plastic", "seed 56", 0.2, 0.1),
+]
+
+
+def _golden_case(network_id, name):
     from golden import load_golden
+    from morphoplast.development import Genome, grow_network
     from morphoplast.development.network import Network
 
-    assert REFERENCE_W_ORDER == "F"
-    record = next(r for r in load_golden("cartpole_networks") if r["network_id"] == 92896)
-    net = Network.from_record(record, 4, 2)
-    seeds = [record["pool_eval_seeds"][k] for k in (9, 16)]
-    want = [record["pool_rewards"][k] for k in (9, 16)]
+    if name == "cartpole_networks":
+        rec = next(r for r in load_golden(name) if r["network_id"] == network_id)
+        net = Network.from_record(rec, 4, 2)
+        return net, [(rec["pool_eval_seeds"][k], rec["pool_rewards"][k]) for k in (9, 16)]
+    rec = next(r for r in load_golden(name) if r["network_id"] == network_id)
+    return grow_network(Genome.from_dict(rec["genome"]), 4, 2), rec["points"]
+
+
+def test_golden_episodes_need_c_order_and_float64_tanh():
+    """C-ordered W + float64 tanh reproduces the three episodes below; float32 (SIMD) tanh
+    breaks the first two, an F-ordered W the third (the evaluator's tests check all
+    golden episodes with the compiled controller)."""
+    gym = pytest.importorskip("gymnasium")
+    assert REFERENCE_W_ORDER == "C"
     env = gym.make("CartPole-v1")
+    float32_tanh = np.tanh  # numpy's float32 SIMD tanh
 
-    def episodes(order):
-        plan = prepare_matvec(net.n_neurons, net.post, net.pre, w_order=order)
-        w = net.weight.astype(np.float32)[plan.edge_order]
-        rewards = []
-        for seed in seeds:
-            x, out = np.zeros(net.n_neurons, np.float32), np.empty(net.n_neurons, np.float32)
-            obs, _ = env.reset(seed=seed)
-            total, done = 0.0, False
-            while not done:
-                x[net.inputs] = np.asarray(obs, np.float32)
-                _think(plan, w, x, out, net.thinking_steps)
-                obs, reward, terminated, truncated, _ = env.step(int(np.argmax(x[net.outputs])))
-                total += reward
-                done = terminated or truncated
-            rewards.append(total)
-        return rewards
+    net, episodes = _golden_case(92896, "cartpole_networks")
+    for seed, want in episodes:
+        assert _numpy_episode(net, env, seed, "C", tanh_numpy) == want
+    assert any(_numpy_episode(net, env, s, "C", float32_tanh) != want for s, want in episodes)
 
-    assert episodes("F") == want
-    assert episodes("C") != want
+    net, points = _golden_case(181585, "cartpole_plastic")
+    frozen = next(p for p in points if p["eta"] == 0.0)
+    want = frozen["rewards"][frozen["seeds"].index(54)]
+    assert _numpy_episode(net, env, 54, "C", tanh_numpy) == want == 130
+    assert _numpy_episode(net, env, 54, "C", float32_tanh) != want
+
+    net, points = _golden_case(119087, "cartpole_plastic")
+    point = next(p for p in points if (p["eta"], p["decay"]) == (0.2, 0.1))
+    want = point["rewards"][point["seeds"].index(56)]
+    assert _numpy_episode(net, env, 56, "C", tanh_numpy, 0.2, 0.1) == want == 476
+    assert _numpy_episode(net, env, 56, "F", tanh_numpy, 0.2, 0.1) != want
 
 
 # --------------------------------------------------------------------------
@@ -441,6 +535,90 @@ def test_controller_loop_matches_numpy_reference():
 
 
 # --------------------------------------------------------------------------
+# Lockstep form == one-vector form, lane by lane
+# --------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
+    lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo)
+
+
+@njit(cache=True)
+def _row_flags(X, xo, n, F, fo):
+    lanes_row_flags(X, xo, n, F, fo)
+
+
+@njit(cache=True)
+def _one_vector_rows(plan, w, X, Y):
+    for r in range(X.shape[0]):
+        matvec_tanh(plan, w, X[r], Y[r])
+
+
+def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3):
+    """Run ``iterations`` lockstep iterations on LANES random states; compare every lane."""
+    plan = prepare_matvec(n, post, pre, dense_order=dense_order)
+    prog = prepare_lanes(plan)
+    wp = w[plan.edge_order]
+    e, rows = plan.n_edges, prog.n_rows
+    # states from +-10 down to subnormal (1e-42), products and sums of every kind
+    X = (rng.normal(0, 1, (LANES, n)) * 10.0 ** rng.uniform(-42, 1, (LANES, n))).astype(F32)
+    # lanes get different weights too (as plastic lanes do)
+    Wl = np.zeros((e + 1) * LANES, F32)
+    w_lanes = (wp[:, None] * rng.uniform(0.5, 1.5, (e, LANES))).astype(F32)
+    Wl[: e * LANES] = w_lanes.ravel()
+    A = np.zeros(rows * LANES, F32)
+    B = np.full(rows * LANES, np.nan, F32)  # scratch rows may hold anything...
+    B[prog.meta[3] * LANES : (prog.meta[3] + 1) * LANES] = 0.0  # ...but ZERO is zero
+    A[: n * LANES] = X.T.ravel()
+    FA, FB = np.zeros(rows, np.uint8), np.zeros(rows, np.uint8)
+    _row_flags(A, 0, n, FA, 0)
+    ref = X.copy()
+    for _ in range(iterations):
+        _iteration(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0)
+        A, B, FA, FB = B, A, FB, FA
+        flags_again = np.zeros(rows, np.uint8)
+        _row_flags(A, 0, n, flags_again, 0)
+        assert np.array_equal(FA[:n], flags_again[:n])  # the iteration's own flags
+        for j in range(LANES):
+            out = np.empty(n, F32)
+            _one_vector_rows(plan, np.ascontiguousarray(w_lanes[:, j]), ref[j : j + 1], out[None])
+            ref[j] = out
+        got = A[: n * LANES].reshape(n, LANES).T
+        # bit for bit, except that a zero may differ in sign (see controller.py)
+        same = (bits(got) == bits(ref)) | ((got == 0) & (ref == 0))
+        assert same.all(), (n, plan.n_edges, plan.order, np.argwhere(~same)[:5])
+
+
+def test_lanes_equal_the_one_vector_controller_every_n():
+    rng = np.random.default_rng(21)
+    for n in list(range(1, 70)) + [97, 100, 101, 130, 200, 255]:
+        for kind in ("sparse", "rows", "dense"):
+            post, pre, w = _random_network(rng, n, kind)
+            _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=True)
+
+
+def test_lanes_equal_the_one_vector_controller_sequential_and_empty():
+    rng = np.random.default_rng(22)
+    for n, e in [(256, 300), (300, 900), (400, 1100), (420, 5000), (333, 1), (9, 0), (300, 0)]:
+        keys = rng.choice(n * n, size=e, replace=False)
+        post, pre = keys // n, keys % n
+        w = rng.normal(0, 1, e).astype(np.float32)
+        _lanes_vs_one_vector(rng, n, post, pre, w)
+
+
+def test_lane_program_prunes_the_reduction_tree():
+    # row 0 uses one lane (no add), row 1 all eight (7 adds), row 2 none (set to +0)
+    n = 100
+    post = np.r_[np.zeros(3, int), np.ones(16, int)]
+    pre = np.r_[[4, 12, 20], np.arange(4, 20)]  # row 0: columns 4, 12, 20 all in lane 0
+    prog = prepare_lanes(prepare_matvec(n, post, pre))
+    n_rows_without_edges = n - 2
+    assert prog.meta[7] == 7 + n_rows_without_edges  # ADD instructions
+    assert prog.n_rows == n + 7 + 2  # one extra row per extra lane of row 1, ZERO, TMP
+
+
+# --------------------------------------------------------------------------
 # Plan bookkeeping
 # --------------------------------------------------------------------------
 
@@ -449,6 +627,7 @@ def test_plan_edge_order_and_validation():
     post = np.array([2, 0, 1, 2, 0])
     pre = np.array([1, 2, 0, 2, 0])
     plan = prepare_matvec(3, post, pre)
+    assert plan.order == "C"
     assert np.array_equal(plan.post, post[plan.edge_order])
     assert np.array_equal(plan.pre, pre[plan.edge_order])
     assert sorted(plan.edge_order) == list(range(5))
@@ -458,3 +637,168 @@ def test_plan_edge_order_and_validation():
         prepare_matvec(3, [3], [0])
     with pytest.raises(ValueError, match="multi-threaded"):
         prepare_matvec(MAX_DENSE_N + 1, [0], [0], dense_order=True)
+
+
+# --------------------------------------------------------------------------
+# The lockstep rollout (the evaluator's kernel) == the one-episode-at-a-time kernel
+# --------------------------------------------------------------------------
+
+
+@njit  # not cached: a cached rule cannot be loaded back under another module name
+def _oja_like(p, h, w0, eta, lam):
+    """A non-default rule for the tests: decay, Hebbian term and an Oja-like damping."""
+    return np.float32(1.0 - lam) * p + np.float32(eta) * (h - p * p * w0)
+
+
+def _random_controller(rng, n, n_edges, thinking_steps, task, weight_scale):
+    from morphoplast.development.network import Network
+    from morphoplast.envs.tasks import task_spec
+
+    spec = task_spec(task)
+    keys = rng.choice(n * n, size=n_edges, replace=False)
+    return Network(
+        neuron_ids=np.arange(1, n + 1), pre=keys % n, post=keys // n,
+        weight=rng.normal(0, weight_scale, n_edges), diameter=thinking_steps - 2,
+        inputs=rng.choice(n, spec.obs_dim, replace=False), outputs=np.arange(n - spec.n_actions, n),
+    )  # fmt: skip
+
+
+def _both_kernels(net, episodes, etas, decays, protocols, plastic):
+    """stats of the lockstep kernel and of the scalar kernel, through the evaluator."""
+    from morphoplast.evaluation import evaluator
+
+    args = (np.asarray(etas, float), np.asarray(decays, float),
+            np.asarray(protocols, np.int64), np.asarray(plastic, bool))  # fmt: skip
+    lockstep = evaluator._run_compiled(net, episodes, *args)
+    return lockstep, evaluator._run_scalar(net, episodes, *args)
+
+
+ROLLOUT_CASES = [
+    # task, N, E, T, weight scale, variant, switch step
+    ("cartpole", 6, 12, 3, 1.0, None, None),  # N <= 8: the small sgemv_t kernels
+    ("cartpole", 23, 60, 4, 0.5, "gravity_2x", 20),  # C tail rows (N % 4 = 3)
+    ("cartpole", 50, 200, 5, 0.3, "heavy_pole", 5),
+    ("cartpole", 100, 0, 3, 1.0, None, None),  # no edges at all
+    ("cartpole", 130, 900, 7, 0.2, None, None),
+    ("acrobot", 300, 900, 3, 0.5, "link2_mass_2x", 40),  # sequential sum
+    ("acrobot", 30, 120, 4, 1.0, None, None),
+]
+
+
+@pytest.mark.parametrize("case", ROLLOUT_CASES, ids=lambda c: f"{c[0]}-N{c[1]}-E{c[2]}-T{c[3]}")
+def test_lockstep_rollout_equals_scalar_rollout_on_random_networks(case):
+    """Every statistic identical, for frozen, ALWAYS and OFF->ON points, positive and
+    negative eta, with and without decay; random networks end early at different steps."""
+    from morphoplast.evaluation.evaluator import Episodes
+
+    task, n, e, t, scale, variant, switch = case
+    rng = np.random.default_rng(n * 1000 + e)
+    net = _random_controller(rng, n, e, t, task, scale)
+    seeds = tuple(range(42, 42 + (23 if task == "cartpole" else 5)))  # 23: two blocks, ragged
+    episodes = Episodes(task, seeds=seeds, variant=variant, switch_step=switch)
+    etas = [0.0, 0.05, -0.1, 0.3, 0.02, -0.03]
+    decays = [0.0, 0.0, 0.01, 0.1, 0.0, 0.05]
+    protocols = [0, 0, 0, 1, 1, 1]
+    plastic = [False, True, True, True, True, True]
+    fast, slow = _both_kernels(net, episodes, etas, decays, protocols, plastic)
+    assert np.array_equal(fast, slow)
+    lengths = fast[..., 2]
+    if task == "cartpole" and e:
+        assert len(np.unique(lengths)) > 3  # episodes really end at different steps
+
+
+def test_lockstep_rollout_equals_scalar_rollout_on_golden_networks():
+    """Competent golden networks (long episodes, lanes refilled late), the 75-point grid's
+    extremes and an OFF->ON switch."""
+    from golden import load_golden
+    from morphoplast.development.network import Network
+    from morphoplast.evaluation.evaluator import Episodes
+
+    records = [r for r in load_golden("cartpole_networks") if r["stratum"] == "perfect"][:2]
+    records += [r for r in load_golden("cartpole_networks") if r["stratum"] == "low_mid"][:1]
+    for rec in records:
+        net = Network.from_record(rec, 4, 2)
+        episodes = Episodes("cartpole", seeds=range(42, 62), variant="heavy_pole", switch_step=150)
+        etas, decays = [0.0, -0.05, 0.05, 0.03], [0.0, 0.0, 1e-2, 1e-5]
+        fast, slow = _both_kernels(
+            net, episodes, etas, decays, [0, 0, 1, 0], [False, True, True, True]
+        )
+        assert np.array_equal(fast, slow), rec["network_id"]
+
+
+def test_lockstep_rollout_with_a_registered_rule():
+    from morphoplast.evaluation.evaluator import Episodes, Points, evaluate
+    from morphoplast.plasticity.rules import register_rule
+
+    register_rule("test_oja_like", _oja_like)
+    rng = np.random.default_rng(7)
+    net = _random_controller(rng, 40, 160, 4, "cartpole", 0.4)
+    episodes = Episodes(
+        "cartpole", seeds=range(42, 60), variant="gravity_2x", switch_step=30, rule="test_oja_like"
+    )
+    etas, decays = [0.0, 0.05, -0.05, 0.02], [0.0, 0.05, 0.0, 0.01]
+    fast, slow = _both_kernels(net, episodes, etas, decays, [0, 0, 1, 1], [False] + [True] * 3)
+    assert np.isfinite(fast).all()
+    assert np.array_equal(fast, slow)
+    published, _ = _both_kernels(
+        net,
+        Episodes("cartpole", seeds=range(42, 60), variant="gravity_2x", switch_step=30),
+        etas,
+        decays,
+        [0, 0, 1, 1],
+        [False] + [True] * 3,
+    )
+    assert not np.array_equal(fast[1:, :, 4:], published[1:, :, 4:])  # the rule did act
+    ev = evaluate(net, episodes, Points(etas, decays, [0, 0, 1, 1]))
+    assert np.array_equal(ev.rewards, fast[..., 0])
+
+
+@njit(cache=True)
+def _muladd_variants(D0, D1, D2, A, B, C):
+    for k in range(A.size // LANES):
+        o = k * LANES
+        lanes_muladd(D0, o, A, o, B, o, C, o)
+        lanes_muladd_small(D1, o, A, o, B, o, C, o)
+        lanes_muladd_exact(D2, o, A, o, B, o, C, o)
+
+
+def test_subnormal_safe_products_equal_the_float32_product():
+    """c + round(a * b) three ways (plain, and the two that avoid subnormal assists), on
+    operands from subnormal to large, zeros, infinities and NaN: the same bits."""
+    rng = np.random.default_rng(31)
+    n = LANES * 200_000
+
+    def operands():
+        b = rng.integers(0, 1 << 32, n, dtype=np.uint64).astype(np.uint32)
+        exponent = rng.integers(0, 140, n).astype(np.uint32)  # mostly tiny magnitudes
+        b = (b & np.uint32(0x807FFFFF)) | (exponent << np.uint32(23))
+        special = rng.random(n) < 0.01
+        b[special] = rng.choice(
+            np.array(
+                [
+                    0,
+                    0x80000000,
+                    0x7F800000,
+                    0xFF800000,
+                    0x7FC00000,
+                    1,
+                    0x80000001,
+                    0x00800000,
+                    0x007FFFFF,
+                ],
+                np.uint32,
+            ),
+            special.sum(),
+        )
+        return b.view(np.float32)
+
+    A, B, C = operands(), operands(), operands()
+    with np.errstate(all="ignore"):
+        want = C + A * B
+        products = A * B
+    got = [np.empty_like(A) for _ in range(3)]
+    _muladd_variants(*got, A, B, C)
+    assert np.count_nonzero((np.abs(products) < 2.0**-126) & (products != 0)) > n // 10
+    for g in got:
+        same = (bits(g) == bits(want)) | (np.isnan(g) & np.isnan(want))
+        assert same.all()
