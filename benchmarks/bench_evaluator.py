@@ -1,21 +1,28 @@
-"""Evaluator throughput: the lockstep kernel against the plain kernel and the gym oracle.
+"""Evaluator throughput against the published code, the plain kernel and the gym oracle.
 
-    python benchmarks/bench_evaluator.py [--networks 3]
+    python benchmarks/bench_evaluator.py [--networks 4]
 
-One evaluation = one network x the primary 75-point (eta, lambda) grid x 20 reset seeds,
-the unit of a sweep job and (with one point) of a GA fitness. Measured on competent
-published networks (../shared/golden; weak networks end their episodes in a few steps
-and cost next to nothing), for CartPole and Acrobot, through ``evaluate`` itself. The
-gym oracle (real gymnasium + the NumPy controller, the published code's arithmetic) is
-timed on one episode per network and point, so the three are compared per environment
-step on the same networks. (The oracle emulates OpenBLAS's summation order in NumPy,
-which is slow for 400 neurons; it is a correctness oracle, not the published code.)
+One *evaluation* (issue 3) = one network x one grid point x 20 episodes (seeds 42..61),
+the baseline included: the published code recomputes the frozen baseline for every grid
+point, so one of its evaluations costs two 20-episode runs, about 2 x 1.5 s of one core
+for a competent 100-neuron CartPole network. Here the 75-point CartPole grid (and the
+22-point Acrobot grid) is one ``evaluate`` call per network, the frozen baseline shared.
+
+Measured on competent published networks (../shared/golden: weak networks end their
+episodes within a few steps and cost next to nothing), one core. Also printed: the
+multiply-adds per second reached (the edges' products the kernel does; and the dense
+N x N products the reference's ``W @ x`` does) next to this core's float32 FMA peak, the
+plain one-episode kernel and the gym oracle (real gymnasium and the NumPy controller;
+it emulates OpenBLAS's summation order in NumPy, slow for 400 neurons: a correctness
+oracle, not the published code) per environment step on the same networks, and the
+peak memory.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -27,57 +34,96 @@ from golden import load_golden  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
 
-ETAS = (-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01,
-        0.015, 0.02, 0.03, 0.05)  # fmt: skip
-DECAYS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 SEEDS = tuple(range(42, 62))
+PUBLISHED_SECONDS_PER_EVALUATION = 2 * 1.5  # CartPole, competent 100 neurons, baseline again
+GRIDS = {
+    "cartpole": Points.grid(
+        (-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01,
+         0.015, 0.02, 0.03, 0.05),
+        (0.0, 1e-5, 1e-4, 1e-3, 1e-2),
+    ),  # fmt: skip
+    "acrobot": Points.grid(
+        (-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2), (0.0, 0.01)
+    ),
+}
+DIMS = {"cartpole": (4, 2), "acrobot": (6, 3)}
 
 
 def competent_networks(task: str, count: int) -> list[Network]:
-    name, dims = (
-        ("cartpole_networks", (4, 2)) if task == "cartpole" else ("acrobot_networks", (6, 3))
-    )
+    """``count`` networks spread over the competent strata; CartPole: 100 neurons."""
     records = [
-        r for r in load_golden(name) if r["stratum"] in ("high_mid", "near_perfect", "perfect")
+        r
+        for r in load_golden(f"{task}_networks")
+        if r["stratum"] in ("high_mid", "near_perfect", "perfect")
+        and (task != "cartpole" or r["n_neurons"] == 100)
     ]
     step = max(1, len(records) // count)
-    return [Network.from_record(r, *dims) for r in records[::step][:count]]
+    return [Network.from_record(r, *DIMS[task]) for r in records[::step][:count]]
 
 
-def timed(nets, episodes, points, backend):
-    """(seconds per network, environment steps per second over all episodes)."""
+def run(nets, episodes, points, backend):
+    """(seconds per network, total environment steps, edge MACs, dense MACs)."""
     start = time.perf_counter()
-    steps = sum(float(evaluate(n, episodes, points, backend).lengths.sum()) for n in nets)
-    elapsed = time.perf_counter() - start
-    return elapsed / len(nets), steps / elapsed
+    steps = edge_macs = dense_macs = 0.0
+    for net in nets:
+        n_steps = float(evaluate(net, episodes, points, backend).lengths.sum())
+        steps += n_steps
+        edge_macs += n_steps * net.thinking_steps * net.pre.size
+        dense_macs += n_steps * net.thinking_steps * net.n_neurons**2
+    return (time.perf_counter() - start) / len(nets), steps, edge_macs, dense_macs
+
+
+def fma_peak_per_core() -> float:
+    """float32 multiply-adds per second: two FMA ports x vector lanes x clock."""
+    flags, mhz = "", 0.0
+    with open("/proc/cpuinfo") as f:
+        for line in f:
+            if line.startswith("flags") and not flags:
+                flags = line
+            elif line.startswith("cpu MHz") and not mhz:
+                mhz = float(line.split(":")[1])
+    lanes = 16 if "avx512f" in flags else 8 if "avx2" in flags else 4
+    return 2 * lanes * mhz * 1e6
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--networks", type=int, default=3)
+    parser.add_argument("--networks", type=int, default=4)
     args = parser.parse_args()
-    print(f"cores: {os.cpu_count()}; one evaluation = {len(ETAS) * len(DECAYS)} points x "
-          f"{len(SEEDS)} seeds; one core")  # fmt: skip
-    grid = Points.grid(ETAS, DECAYS)
-    for task in ("cartpole", "acrobot"):
+    peak = fma_peak_per_core()
+    print(f"machine: {os.cpu_count()} cores; one core used; float32 FMA peak of a core "
+          f"~{peak / 1e9:.0f} G multiply-adds/s")  # fmt: skip
+    for task, grid in GRIDS.items():
         nets = competent_networks(task, args.networks)
         episodes = Episodes(task, seeds=SEEDS)
-        evaluate(nets[0], episodes, Points.one(-0.01, 0.01))  # compile / load the cache
-        evaluate(nets[0], episodes, Points.one(-0.01, 0.01), "scalar")
-        lockstep, lockstep_rate = timed(nets, episodes, grid, "compiled")
-        _, scalar_rate = timed(nets, episodes, Points.grid(ETAS[::3], DECAYS), "scalar")
-        one_seed = Episodes(task, seeds=SEEDS[:1])
-        _, gym_rate = timed(nets, one_seed, Points.grid([0.0, -0.01], [0.01]), "gym")
-        sizes = ", ".join(f"{n.n_neurons}/{n.pre.size}" for n in nets)
-        print(f"\n{task}: {len(nets)} competent networks (neurons/edges: {sizes})")
-        print(f"  lockstep kernel  {lockstep * 1e3:9.1f} ms per evaluation  "
-              f"{lockstep_rate:12,.0f} env steps/s")  # fmt: skip
-        print(f"  plain kernel     {scalar_rate:12,.0f} env steps/s   "
-              f"lockstep is {lockstep_rate / scalar_rate:5.1f}x")  # fmt: skip
-        print(f"  gym oracle       {gym_rate:12,.0f} env steps/s   "
-              f"lockstep is {lockstep_rate / gym_rate:7.0f}x")  # fmt: skip
+        for backend in ("compiled", "scalar"):  # compile, or load the numba cache
+            evaluate(nets[0], Episodes(task, seeds=SEEDS[:1]), Points.one(-0.01, 0.01), backend)
+        seconds, steps, edge_macs, dense_macs = run(nets, episodes, grid, "compiled")
+        per_second = len(grid) / seconds
+        step_rate = steps / (seconds * len(nets))
+        sizes = ", ".join(f"{n.n_neurons}/{n.pre.size}/T={n.thinking_steps}" for n in nets)
+        print(f"\n{task}: {len(nets)} competent networks (neurons/edges/thinking: {sizes})")
+        print(f"  {len(grid)}-point grid x {len(SEEDS)} seeds: {seconds:.2f} s per network, "
+              f"{per_second:.1f} evaluations/s per core, {step_rate:,.0f} env steps/s")  # fmt: skip
+        if task == "cartpole":
+            speedup = per_second * PUBLISHED_SECONDS_PER_EVALUATION
+            print(f"  published code: {1 / PUBLISHED_SECONDS_PER_EVALUATION:.2f} evaluations/s"
+                  f" per core -> {speedup:.0f}x (target 50x)")  # fmt: skip
+        elapsed = seconds * len(nets)
+        print(f"  multiply-adds: {edge_macs / elapsed / 1e9:.2f} G/s on edges, "
+              f"{dense_macs / elapsed / 1e9:.2f} G/s dense-equivalent "
+              f"({dense_macs / elapsed / peak:.0%} of the FMA peak)")  # fmt: skip
+        few = Points.grid([-0.01, 0.01], [0.0, 0.01])
+        t_scalar, s_scalar, _, _ = run(nets, episodes, few, "scalar")
+        t_lock, s_lock, _, _ = run(nets, episodes, few, "compiled")
+        t_gym, s_gym, _, _ = run(nets[:1], Episodes(task, seeds=SEEDS[:1]), few, "gym")
+        lock_rate = s_lock / (t_lock * len(nets))
+        print(f"  per env step, 4 points: lockstep {lock_rate:,.0f}/s; plain kernel "
+              f"{s_scalar / (t_scalar * len(nets)):,.0f}/s; gym oracle "
+              f"{s_gym / t_gym:,.0f}/s")  # fmt: skip
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\npeak memory: {peak_mib:.0f} MiB")
 
 
 if __name__ == "__main__":
-    np.seterr(all="ignore")
     main()
