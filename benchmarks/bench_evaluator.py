@@ -27,8 +27,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from golden import load_golden  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
@@ -36,12 +34,10 @@ from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa:
 
 SEEDS = tuple(range(42, 62))
 PUBLISHED_SECONDS_PER_EVALUATION = 2 * 1.5  # CartPole, competent 100 neurons, baseline again
+PRIMARY_ETAS = (-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01,
+                0.015, 0.02, 0.03, 0.05)  # fmt: skip
 GRIDS = {
-    "cartpole": Points.grid(
-        (-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01,
-         0.015, 0.02, 0.03, 0.05),
-        (0.0, 1e-5, 1e-4, 1e-3, 1e-2),
-    ),  # fmt: skip
+    "cartpole": Points.grid(PRIMARY_ETAS, (0.0, 1e-5, 1e-4, 1e-3, 1e-2)),
     "acrobot": Points.grid(
         (-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2), (0.0, 0.01)
     ),
