@@ -59,6 +59,9 @@ TOTAL, PHASE1, LENGTH, PHASE1_LENGTH, DW1, DW2 = range(6)
 N_STATS = 6
 
 
+# The kernels' long argument lists stay wrapped, not one per line:
+# fmt: off
+
 # --------------------------------------------------------------------------
 # The plain kernel: one episode at a time
 # --------------------------------------------------------------------------
@@ -113,24 +116,8 @@ def first_argmax(x, outputs):
 
 @numba.njit(**_JIT)
 def rollout_points_scalar(
-    rule,
-    code,
-    plan,
-    w0,
-    inputs,
-    outputs,
-    thinking_steps,
-    etas,
-    decays,
-    protocols,
-    plastic_points,
-    states0,
-    obs0,
-    params1,
-    params2,
-    switch_step,
-    max_steps,
-    stats,
+    rule, code, plan, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
+    plastic_points, states0, obs0, params1, params2, switch_step, max_steps, stats
 ):
     """Fill ``stats[point, episode, :]`` for every pair, one episode after another.
 
@@ -260,25 +247,8 @@ def _update_block(rule, W, wo, P, H, W0L, ETA, LAM, UPD, eo, n, change, absd):
 
 @numba.njit(**_JIT)
 def _move_lane(
-    src,
-    dst,
-    n_rows_state,
-    n_edges,
-    plastic,
-    X,
-    W,
-    P,
-    ETA,
-    LAM,
-    UPD,
-    XB,
-    WB,
-    EB,
-    ids,
-    offon,
-    states,
-    obs,
-    acc,
+    src, dst, n_rows_state, n_edges, plastic, X, W, P, ETA, LAM, UPD, XB, WB, EB, ids, offon,
+    states, obs, acc
 ):
     """Episode slot src takes over slot dst (src's data is left as it was)."""
     bs, js = divmod(src, LANES)
@@ -305,27 +275,8 @@ def _move_lane(
 # running statistics per slot (acc columns): the N_STATS outputs
 @numba.njit(**_JIT)
 def _run_batch(
-    rule,
-    plastic,
-    episode_ids,
-    code,
-    meta,
-    ops,
-    edges,
-    w0,
-    inputs,
-    outputs,
-    thinking_steps,
-    etas,
-    decays,
-    protocols,
-    states0,
-    obs0,
-    params1,
-    params2,
-    switch_step,
-    max_steps,
-    stats,
+    rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+    etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, stats
 ):
     """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``."""
     n_seeds = states0.shape[0]
@@ -398,21 +349,8 @@ def _run_batch(
                 for q in range(b * LANES, min((b + 1) * LANES, active)):
                     updates = updates or in_phase2 or not offon[q]
             _think_block(
-                ops,
-                meta,
-                edges,
-                W,
-                b * WB,
-                X,
-                Y,
-                b * XB,
-                FX,
-                FY,
-                b * n_rows,
-                H,
-                b * EB,
-                thinking_steps,
-                updates,
+                ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
+                thinking_steps, updates
             )
         if thinking_steps % 2 == 1:
             X, Y = Y, X  # the final states are in Y
@@ -457,51 +395,16 @@ def _run_batch(
             active -= 1
             if q != active:
                 _move_lane(
-                    active,
-                    q,
-                    n,
-                    n_edges,
-                    trace,
-                    X,
-                    W,
-                    P,
-                    ETA,
-                    LAM,
-                    UPD,
-                    XB,
-                    WB,
-                    EB,
-                    ids,
-                    offon,
-                    states,
-                    obs,
-                    acc,
+                    active, q, n, n_edges, trace, X, W, P, ETA, LAM, UPD, XB, WB, EB, ids,
+                    offon, states, obs, acc
                 )
                 done[q] = done[active]
 
 
 @numba.njit(**_JIT)
 def rollout_points(
-    rule,
-    code,
-    meta,
-    ops,
-    edges,
-    w0,
-    inputs,
-    outputs,
-    thinking_steps,
-    etas,
-    decays,
-    protocols,
-    plastic_points,
-    states0,
-    obs0,
-    params1,
-    params2,
-    switch_step,
-    max_steps,
-    stats,
+    rule, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
+    plastic_points, states0, obs0, params1, params2, switch_step, max_steps, stats
 ):
     """Fill ``stats[point, episode, :]`` (see the module constants) for every pair.
 
@@ -524,25 +427,10 @@ def rollout_points(
                     ids[m] = i * n_seeds + s
                     m += 1
         _run_batch(
-            rule,
-            plastic,
-            ids,
-            code,
-            meta,
-            ops,
-            edges,
-            w0,
-            inputs,
-            outputs,
-            thinking_steps,
-            etas,
-            decays,
-            protocols,
-            states0,
-            obs0,
-            params1,
-            params2,
-            switch_step,
-            max_steps,
-            stats,
+            rule, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+            etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps,
+            stats
         )
+
+
+# fmt: on
