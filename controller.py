@@ -11,8 +11,9 @@ against ../shared/golden, see tests/test_controller.py):
   (``uses_sequential_sum``);
 * ``tanh`` in float64, rounded once to float32:
   ``np.float32(math.tanh(np.float64(s)))`` (glibc's tanh), NOT NumPy's
-  float32 SIMD tanh. C order with this tanh reproduces every golden episode;
-  F order, or NumPy's float32 tanh, each break some.
+  float32 SIMD tanh. C order with this tanh reproduces every golden frozen
+  and plastic episode and 99.7% of the non-stationary rows (the rest are
+  not understood yet); F order, or NumPy's float32 tanh, each break some.
 
 Nothing here depends on this machine's NumPy: the sum is emulated from the
 edge list with exact single-rounding ``llvm.fma`` where OpenBLAS fuses, and
@@ -97,8 +98,8 @@ F32 = np.float32
 _JIT = {"cache": True, "error_model": "numpy"}
 
 # Memory order of the reference's dense W: C (numpy's ``W @ x`` then runs
-# OpenBLAS sgemv_t). Only C order with float64 tanh reproduces every golden
-# episode (tests/test_controller.py); the F-order (sgemv_n) emulation was
+# OpenBLAS sgemv_t). Only C order with float64 tanh reproduces the golden
+# episodes (tests/test_evaluator.py); the F-order (sgemv_n) emulation was
 # removed with the float32 SIMD tanh it had been paired with.
 REFERENCE_W_ORDER = "C"
 
