@@ -19,7 +19,7 @@ import time
 from functools import partial
 
 import numpy as np
-from morphoplast.controller import (
+from morphoplast.evaluation.controller import (
     dense_weights,
     matvec_f32_raw,
     matvec_tanh,
@@ -32,7 +32,7 @@ CASES = [(25, 48), (100, 400), (400, 1100), (175, 800)]
 F32 = np.float32
 
 
-# Not cache=True: numba's cache would not notice edits to morphoplast.controller.
+# Not cache=True: numba's cache would not notice edits to morphoplast.evaluation.controller.
 @njit
 def _loop_plan(plan, w, x, out, reps):
     for _ in range(reps):

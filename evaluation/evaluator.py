@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import prepare_lanes, prepare_matvec
 from ..development.network import Network
 from ..envs.physics import make_env
 from ..envs.tasks import TaskSpec, task_spec
 from ..envs.twins import initial_states, variant_params
 from ..plasticity.rules import ALWAYS, get_rule, protocol_code
 from . import rollout as R
+from .controller import prepare_lanes, prepare_matvec
 
 DEFAULT_SEEDS = tuple(range(42, 62))
 

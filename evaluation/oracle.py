@@ -10,14 +10,14 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from ..controller import (
+from ..development.network import Network
+from ..plasticity.rules import OFF_ON, get_rule
+from .controller import (
     check_numpy_matches_reference,
     dense_weights,
     matvec_tanh_numpy,
     uses_sequential_sum,
 )
-from ..development.network import Network
-from ..plasticity.rules import OFF_ON, get_rule
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
 
 

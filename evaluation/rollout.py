@@ -1,6 +1,6 @@
 """The compiled rollout: one network x a batch of (eta, lambda, protocol) points x seeds.
 
-The arithmetic is the reference's float32 controller (:mod:`morphoplast.controller`,
+The arithmetic is the reference's float32 controller (:mod:`morphoplast.evaluation.controller`,
 bit-exact with the published code) on the float64 gymnasium twins
 (:mod:`morphoplast.envs.twins`, bit-exact with gymnasium), with the plasticity rule of
 spec section 4 applied after every ``env.step``.
@@ -35,8 +35,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..controller import (
-    _LANE_SHIFT,
+from ..envs.twins import env_observe, env_reward, env_step
+from ..plasticity.rules import OFF_ON
+from .controller import (
     LANES,
     aligned_zeros,
     fma_f32,
@@ -48,8 +49,7 @@ from ..controller import (
     lanes_row_flags,
     matvec_tanh,
 )
-from ..envs.twins import env_observe, env_reward, env_step
-from ..plasticity.rules import OFF_ON
+from .controller.intrinsics import _LANE_SHIFT
 
 F32 = np.float32
 _JIT = {"cache": True, "error_model": "numpy"}
@@ -74,7 +74,7 @@ _NEG_ZERO = F32(-0.0)
 def hebbian_decay_fma(p, h, w0, eta, lam):
     """``plasticity.rules.hebbian_decay``, the same bits: ``f32(1 - lam) * p + f32(eta) * h``
     with each product as fma(a, b, -0) (= round(a * b) for every input; fast on subnormal
-    p and h, which a float32 multiply is not, see ``controller.lanes_mul``)."""
+    p and h, which a float32 multiply is not, see ``controller.lanes.lanes_mul``)."""
     decayed = fma_f32(F32(1.0 - lam), p, _NEG_ZERO)
     return decayed + fma_f32(F32(eta), h, _NEG_ZERO)
 

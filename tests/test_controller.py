@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from morphoplast.controller import (
+from morphoplast.evaluation.controller import (
     LANES,
     MAX_DENSE_N,
     REFERENCE_W_ORDER,
@@ -34,7 +34,7 @@ from morphoplast.controller import (
     tanh_reference,
     uses_sequential_sum,
 )
-from morphoplast.controller_blas import sgemv_t_row
+from morphoplast.evaluation.controller.blas import sgemv_t_row
 from numba import njit
 
 F32 = np.float32
@@ -297,7 +297,7 @@ def test_blas_order_empty_rows_and_no_edges():
 
 
 def test_row_layout_structure():
-    """Spot checks of the documented kernel mapping (controller_blas.py)."""
+    """Spot checks of the documented kernel mapping (evaluation/controller/blas.py)."""
     fused, lanes, rem = sgemv_t_row(100, 0)  # 4x4 kernel, NB = 100 has a lone 4-block
     assert fused and rem == 100 and list(lanes[:12]) == [0, 1, 2, 3, 0, 1, 2, 3, 4, 5, 6, 7]
     fused, lanes, rem = sgemv_t_row(14, 13)  # 14 = 4*3 + 2 rows -> rows 12, 13 via 4x2
@@ -585,7 +585,7 @@ def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3):
             _one_vector_rows(plan, np.ascontiguousarray(w_lanes[:, j]), ref[j : j + 1], out[None])
             ref[j] = out
         got = A[: n * LANES].reshape(n, LANES).T
-        # bit for bit, except that a zero may differ in sign (see controller.py)
+        # bit for bit, except that a zero may differ in sign (see evaluation/controller/lanes.py)
         same = (bits(got) == bits(ref)) | ((got == 0) & (ref == 0))
         assert same.all(), (n, plan.n_edges, plan.order, np.argwhere(~same)[:5])
 

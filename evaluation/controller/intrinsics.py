@@ -1,0 +1,120 @@
+"""LLVM intrinsics and 16-wide vector helpers shared by the controller's kernels.
+
+Exact single-rounding ``llvm.fma``, bit casts between floats and integers, glibc's
+tanh under a private symbol, and the llvmlite helpers of the ``LANES``-wide vector
+code (``tanh.lanes_tanh`` and the ``lanes_*`` row operations of lanes.py). Also the
+numba options every controller kernel compiles with (``_JIT``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+
+import llvmlite.binding as llvm
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.extending import intrinsic
+
+F32 = np.float32
+_JIT = {"cache": True, "error_model": "numpy"}  # every controller kernel's numba options
+
+
+# --------------------------------------------------------------------------
+# LLVM intrinsics: exact fma, bit casts, glibc tanh
+# --------------------------------------------------------------------------
+
+
+@intrinsic
+def fma_f32(typingctx, a, b, c):
+    """a * b + c with a single rounding (llvm.fma.f32; vfmadd on FMA CPUs)."""
+    sig = types.float32(types.float32, types.float32, types.float32)
+
+    def codegen(context, builder, signature, args):
+        f32 = ir.FloatType()
+        fn = builder.module.declare_intrinsic(
+            "llvm.fma", [f32], ir.FunctionType(f32, [f32, f32, f32])
+        )
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+def _bitcast(src, dst, name):
+    @intrinsic
+    def cast(typingctx, x):
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], context.get_value_type(dst))
+
+        return dst(src), codegen
+
+    cast.__name__ = name
+    return cast
+
+
+_f32_bits = _bitcast(types.float32, types.int32, "_f32_bits")
+_bits_f32 = _bitcast(types.int32, types.float32, "_bits_f32")
+_f64_bits = _bitcast(types.float64, types.int64, "_f64_bits")
+_bits_f64 = _bitcast(types.int64, types.float64, "_bits_f64")
+
+# glibc's tanh under a private symbol: ``math.tanh`` in numba is the same
+# libm function today, but LLVM may constant-fold or (with SVML) vectorise a
+# call it recognises; a call to an unknown symbol is always the real thing.
+_LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
+_TANH_SYMBOL = "morphoplast_libm_tanh"
+llvm.add_symbol(_TANH_SYMBOL, ctypes.cast(_LIBM.tanh, ctypes.c_void_p).value)
+
+
+@intrinsic
+def _libm_tanh(typingctx, x):
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d]), _TANH_SYMBOL)
+        return builder.call(fn, args)
+
+    return types.float64(types.float64), codegen
+
+
+# --------------------------------------------------------------------------
+# LANES-wide vectors (llvmlite helpers of the lockstep kernels)
+# --------------------------------------------------------------------------
+
+LANES = 16  # lockstep width: one 512-bit register of float32
+_LANE_SHIFT = 4  # row offset -> row: offset >> _LANE_SHIFT
+_VF = ir.VectorType(ir.FloatType(), LANES)
+_VI = ir.VectorType(ir.IntType(32), LANES)
+_VD = ir.VectorType(ir.DoubleType(), LANES)
+
+
+def _splat(vty, value):
+    return ir.Constant(vty, [value] * vty.count)
+
+
+def _vf(value):
+    return _splat(_VF, float(F32(value)))
+
+
+def _vi(value):
+    return _splat(_VI, int(value))
+
+
+def _vfabs(builder, v):
+    fn = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(_VF, [_VF]), f"llvm.fabs.v{LANES}f32"
+    )
+    return builder.call(fn, [v])
+
+
+def _check_lane_arrays(*arrays):
+    for a in arrays:
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float32):
+            raise TypingError(f"lane kernels take 1-D float32 arrays, got {a}")
+
+
+def _lane_ptr(context, builder, aryty, ary, offset):
+    """Pointer to the LANES floats ``ary[offset : offset + LANES]`` (no bounds check)."""
+    data = context.make_array(aryty)(context, builder, value=ary).data
+    return builder.bitcast(builder.gep(data, [offset]), _VF.as_pointer())

@@ -1,0 +1,417 @@
+"""The lockstep form: ``LANES`` = 16 state vectors at once, stored ``[row, lane]``.
+
+``prepare_lanes`` (Python, once per network) turns a ``MatvecPlan`` into a straight-line
+program of row operations; ``lanes_iteration`` (njit) runs one thinking iteration of 16
+state vectors with it, each lane doing exactly the operations of the one-vector kernel
+(plan.py), so the results are the same bits. The row operations (``lanes_fma``,
+``lanes_muladd`` and its subnormal-safe variants, ...) are intrinsics.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.extending import intrinsic
+
+from .blas import N_LANES
+from .intrinsics import (
+    _JIT,
+    _LANE_SHIFT,
+    _VD,
+    _VF,
+    _VI,
+    LANES,
+    _check_lane_arrays,
+    _lane_ptr,
+    _splat,
+    _vf,
+    _vi,
+)
+from .plan import _HEADER, _TAIL_WIDTH, MODE_SEQUENTIAL, MODE_SGEMV_T, MatvecPlan
+from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
+
+# --------------------------------------------------------------------------
+# Lockstep form: LANES state vectors at once
+# --------------------------------------------------------------------------
+#
+# Every quantity is stored as rows of LANES floats, lane j = state vector j:
+# a block's weights W[k * LANES + j] (row k = plan edge k; row E is all zero),
+# its states X[r * LANES + j]. One row operation is one vector instruction.
+#
+# The product becomes a straight-line program over rows of an accumulator
+# buffer Y, whose rows 0..N-1 are the neurons' sums (and, after tanh, the new
+# state), followed by one row per extra sgemv_t lane, a zero row ZERO (never
+# written) and a scratch row TMP. Each per-lane accumulator chain of the
+# one-vector kernel is kept in its order; the first operation of a chain reads
+# ZERO instead of a zeroed accumulator (the same +0). Instructions, int32
+# words, row operands premultiplied by LANES (they are offsets):
+#
+#   FMA     d, a, b, c   Y[d] = fma(W[a], X[b], Y[c])         (vfmadd rows)
+#   MULADD  d, a, b, c   Y[d] = Y[c] + W[a] * X[b]            (mulps+addps, CSR)
+#   ADD     d, a, b, -   Y[d] = Y[a] + Y[b]                   (lane reduction)
+#   MUL     d, a, b, -   Y[d] = W[a] * X[b]                   (C tail)
+#
+# The 8-lane reduction tree ((l0+l4)+(l1+l5))+((l2+l6)+(l3+l7)) keeps only the
+# adds whose both operands exist: an absent lane is +0 and v + 0 == v (up to
+# the sign of a zero sum, which no later operation can observe: products and
+# sums of a nonzero value never depend on it, and -0 == +0 in the argmax).
+# Chains are interleaved (all first operations, then all second ones, ...) so
+# consecutive instructions do not wait on each other.
+
+OP_FMA, OP_MULADD, OP_ADD, OP_MUL = range(4)
+# meta: N, E, rows of Y, ZERO row, TMP row, then the instruction counts of
+# the four sections (edge FMAs, edge MULADDs, ADDs, tail), each section of
+# 4-word instructions in ``ops`` after the previous one.
+_M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range(9)
+_TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
+
+
+class LaneProgram(NamedTuple):
+    """A network's product in lockstep form (see the notes above ``OP_FMA``).
+
+    meta: int64[9]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
+        counts of edge-FMA, edge-MULADD, ADD and tail instructions.
+    ops: int32[4 * total]: the instructions, section after section; tail
+        instructions carry their opcode in the last word's high bits (see
+        ``lanes_iteration``).
+    edges: int32[2 * E]: (post, pre) of plan edge k, premultiplied by LANES
+        (for the plasticity trace ``H[k] += Y[post] * X[pre]``).
+    """
+
+    meta: np.ndarray
+    ops: np.ndarray
+    edges: np.ndarray
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.meta[_M_ROWS])
+
+
+def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
+    """The lockstep program of ``plan``: weights stay in plan order (row k = plan edge k)."""
+    code = plan.code
+    mode, n, e, e_fused, e_main, n_extra = (int(v) for v in code[:6])
+    slot = code[_HEADER : _HEADER + 2 * e : 2].astype(np.int64)
+    pre = code[_HEADER + 1 : _HEADER + 2 * e : 2].astype(np.int64)
+    k_main = np.arange(e_main)  # edges summed in lane chains (the rest: sgemv_t's C tail)
+    if mode == MODE_SEQUENTIAL:  # one chain per row, in plan (= ascending pre) order
+        row, lane = slot, np.zeros(e, np.int64)
+        kind = np.full(e, OP_MULADD)
+    else:
+        row, lane = slot[:e_main] % n, slot[:e_main] // n
+        kind = np.where(k_main < e_fused, OP_FMA, OP_MULADD)
+
+    # Y row of each (row, lane) chain: the row itself for the leftmost present
+    # leaf of the row's reduction tree (the tree's result lands there), else
+    # an extra row.
+    present = np.zeros((n, N_LANES), dtype=bool)
+    present[row, lane] = True
+    chain_row = np.full((n, N_LANES), -1, dtype=np.int64)
+    n_rows = n
+    for i in np.flatnonzero(present.any(axis=1)):
+        leaves = [j for j in _TREE if present[i, j]]
+        chain_row[i, leaves[0]] = i
+        for j in leaves[1:]:
+            chain_row[i, j] = n_rows
+            n_rows += 1
+    zero, tmp = n_rows, n_rows + 1
+    n_rows += 2
+
+    # Edge instructions: each chain in plan order (ascending column), the
+    # chains interleaved by rank (all first operations, then all second ...).
+    dest = chain_row[row, lane]
+    by_chain = np.argsort(dest, kind="stable")
+    rank = np.empty(e_main, np.int64)
+    if e_main:
+        d_sorted = dest[by_chain]
+        start = np.flatnonzero(np.r_[True, d_sorted[1:] != d_sorted[:-1]])
+        rank[by_chain] = np.arange(e_main) - np.repeat(start, np.diff(np.r_[start, e_main]))
+    src = np.where(rank == 0, zero, dest)
+    edge_ops = np.stack([dest, k_main, pre[k_main], src], axis=1)
+    sections = []
+    for op in (OP_FMA, OP_MULADD):
+        sel = np.flatnonzero(kind == op)
+        sections.append(edge_ops[sel[np.lexsort((dest[sel], rank[sel]))]])
+
+    # Reduction adds, level by level over all rows (pairs (l0,l4), (l1,l5), ...,
+    # then their sums); a row without any input is set to +0.
+    has_main = present.any(axis=1)
+    tail_rows = set()
+    if mode == MODE_SGEMV_T:
+        tail_rows = {int(code[_HEADER + 2 * e + _TAIL_WIDTH * r]) for r in range(n_extra)}
+    adds = [(i, zero, zero) for i in np.flatnonzero(~has_main) if int(i) not in tail_rows]
+    levels = [[], [], []]
+    for i in np.flatnonzero(present.sum(axis=1) > 1):
+        nodes = [chain_row[i, j] for j in _TREE]  # -1: absent
+        for level in levels:
+            merged = []
+            for a, b in zip(nodes[0::2], nodes[1::2], strict=True):
+                if a >= 0 and b >= 0:
+                    level.append((a, a, b))
+                merged.append(a if a >= 0 else b)
+            nodes = merged
+    adds += levels[0] + levels[1] + levels[2]
+    adds = np.array([(d, a, b, 0) for d, a, b in adds], np.int64).reshape(-1, 4)
+
+    # The C tail of sgemv_t_4.c (as in plan.py's matvec_f32_raw); absent weights read W
+    # row E (zeros); the row's sum so far is ZERO if it had no lane chains.
+    tail = []
+    for r in range(n_extra if mode == MODE_SGEMV_T else 0):
+        t = _HEADER + 2 * e + _TAIL_WIDTH * r
+        i, j, mask = (int(v) for v in code[t : t + 3])
+        wk = [int(code[t + 3 + c]) if mask & (1 << c) else e for c in range(3)]
+        y_in = i if has_main[i] else zero
+        if n - j == 1:
+            tail.append((OP_FMA, i, wk[0], j, y_in))
+            continue
+        tail.append((OP_MUL, tmp, wk[1], j + 1, 0))
+        tail.append((OP_FMA, tmp, wk[0], j, tmp))
+        if n - j == 3:
+            tail.append((OP_FMA, tmp, wk[2], j + 2, tmp))
+        tail.append((OP_ADD, i, y_in, tmp, 0))
+    # as offsets; the opcode goes in the high bits of the last word
+    opcodes = np.array([t[0] for t in tail], np.int64)
+    tail = np.array([t[1:] for t in tail], np.int64).reshape(-1, 4) * LANES
+    tail[:, 3] |= opcodes << 24
+
+    ops = np.concatenate([sections[0] * LANES, sections[1] * LANES, adds * LANES, tail])
+    if ops.size and (ops.max() >= 2**31 or (ops[:, 3] & 0xFFFFFF).max() >= 2**24):
+        raise ValueError("network too large for the lockstep program's int32 offsets")
+    meta = np.array(
+        [n, e, n_rows, zero, tmp, len(sections[0]), len(sections[1]), len(adds), len(tail)],
+        dtype=np.int64,
+    )
+    edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
+    return LaneProgram(meta, ops.astype(np.int32).ravel(), edges.astype(np.int32).ravel())
+
+
+def _lanes_codegen(emit, n_operands):
+    """Codegen of ``d[do : do+LANES] = emit(a[ao : ...], ...)`` for (array, offset) pairs."""
+
+    def codegen(context, builder, signature, vals):
+        ptrs = [
+            _lane_ptr(context, builder, signature.args[2 * m], vals[2 * m], vals[2 * m + 1])
+            for m in range(n_operands + 1)
+        ]
+        loaded = [builder.load(p, align=4) for p in ptrs[1:]]
+        builder.store(emit(builder, *loaded), ptrs[0], align=4)
+        return context.get_dummy_value()
+
+    return codegen
+
+
+def _lanes_op3(name, doc, emit):
+    @intrinsic
+    def op(typingctx, d, do, a, ao, b, bo, c, co):
+        _check_lane_arrays(d, a, b, c)
+        i = types.intp
+        return types.void(d, i, a, i, b, i, c, i), _lanes_codegen(emit, 3)
+
+    op.__name__, op.__doc__ = name, doc
+    return op
+
+
+def _lanes_op2(name, doc, emit):
+    @intrinsic
+    def op(typingctx, d, do, a, ao, b, bo):
+        _check_lane_arrays(d, a, b)
+        i = types.intp
+        return types.void(d, i, a, i, b, i), _lanes_codegen(emit, 2)
+
+    op.__name__, op.__doc__ = name, doc
+    return op
+
+
+def _emit_fma(builder, a, b, c):
+    fn = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(_VF, [_VF] * 3), f"llvm.fma.v{LANES}f32"
+    )
+    return builder.call(fn, [a, b, c])
+
+
+# Subnormal numbers. The controller's states are often tiny (neurons far from the
+# inputs: the developed weights are all near 1/8), so products, Hebbian products above
+# all, often round to subnormals or have subnormal operands. On x86 cores a float32
+# multiply, fma or subtract that produces a subnormal from normal operands, or a
+# multiply or fma with a subnormal operand, takes a microcode assist (~100 cycles per
+# instruction; measured here), while integer operations, fma with a normal result,
+# float32 -> float64 conversion and double arithmetic on normal doubles do not. Two
+# exact replacements for round(a * b) (the same bits for every input) avoid them:
+#
+# ``_emit_mul_small`` (a, b not subnormal): c = 2^-126 with the product's sign and
+#   t = fma(a, b, c), a normal number. If |t| < 2^-125, the exact product p has
+#   |p| < 2^-126 and t = c + RN(p) on the 2^-149 grid of [2^-126, 2^-125], so the bits
+#   of |RN(p)| are bits(|t|) - bits(2^-126) (same exponent: the difference of the
+#   mantissas; t = 2^-125 gives 2^-126, also right), with the sign or'ed in. Otherwise
+#   a * b, with a replaced by 0 in the small lanes (a zero, not subnormal, product).
+# ``_emit_mul_exact`` (any a, b): p = double(a) * double(b), exact and never subnormal;
+#   |p| >= 2^-126: float(p), one rounding; |p| < 2^-126: the subnormal with the sign
+#   and mantissa k = RN(p * 2^149) (round-half-even to an integer by adding and
+#   subtracting 2^52), built from its bits (float(p) of small lanes converts 0 instead).
+#
+# They cost ~4x and ~8x a multiply, so kernels pick them per row from the rows'
+# magnitude flags (``lanes_flags``): the plain multiply where no product can be
+# subnormal.
+
+
+def _vd(value):
+    return _splat(_VD, float(value))
+
+
+def _emit_mul(builder, a, b):
+    return builder.fmul(a, b)
+
+
+# LLVM may rewrite select(m, x, op(select(m, 0, y))) into select(m, x, op(y)) (the
+# inner select only matters where m is false), which would multiply the small lanes
+# after all. The inner selects therefore test a copy of the mask passed through an
+# empty inline asm statement (an opaque copy of an integer register, valid on every
+# target), which the optimiser cannot relate to m.
+_OPAQUE = ir.InlineAsm(ir.FunctionType(ir.IntType(32), [ir.IntType(32)]), "", "=r,0")
+
+
+def _opaque_mask(builder, mask):
+    i16, i32 = ir.IntType(LANES), ir.IntType(32)
+    word = builder.call(_OPAQUE, [builder.zext(builder.bitcast(mask, i16), i32)])
+    return builder.bitcast(builder.trunc(word, i16), mask.type)
+
+
+def _emit_mul_small(builder, a, b):
+    b_ = builder
+    sign = b_.and_(b_.xor(b_.bitcast(a, _VI), b_.bitcast(b, _VI)), _vi(_SIGN))
+    c = b_.bitcast(b_.or_(sign, _vi(0x00800000)), _VF)
+    t = b_.and_(b_.bitcast(_emit_fma(b_, a, b, c), _VI), _vi(_ABS))
+    small = b_.icmp_unsigned("<", t, _vi(0x01000000))  # |t| < 2^-125 (and not NaN)
+    tiny = b_.bitcast(b_.or_(b_.sub(t, _vi(0x00800000)), sign), _VF)
+    big = b_.fmul(b_.select(_opaque_mask(b_, small), _vf(0.0), a), b)
+    return b_.select(small, tiny, big)
+
+
+def _emit_mul_exact(builder, a, b):
+    b_ = builder
+    sign = b_.and_(b_.xor(b_.bitcast(a, _VI), b_.bitcast(b, _VI)), _vi(_SIGN))
+    p = b_.fmul(b_.fpext(a, _VD), b_.fpext(b, _VD))
+    fabs = cgutils.get_or_insert_function(
+        b_.module, ir.FunctionType(_VD, [_VD]), f"llvm.fabs.v{LANES}f64"
+    )
+    ap = b_.call(fabs, [p])
+    small = b_.fcmp_ordered("<", ap, _vd(2.0**-126))
+    k = b_.fsub(b_.fadd(b_.fmul(ap, _vd(2.0**149)), _vd(2.0**52)), _vd(2.0**52))
+    tiny = b_.bitcast(b_.or_(b_.fptosi(k, _VI), sign), _VF)
+    big = b_.fptrunc(b_.select(_opaque_mask(b_, small), _vd(0.0), p), _VF)
+    return b_.select(small, tiny, big)
+
+
+lanes_fma = _lanes_op3("lanes_fma", "d = fma(a, b, c) per lane, single rounding", _emit_fma)
+lanes_muladd = _lanes_op3(
+    "lanes_muladd",
+    "d = c + round(a * b) per lane (not fused)",
+    lambda b, x, y, z: b.fadd(z, _emit_mul(b, x, y)),
+)
+lanes_muladd_small = _lanes_op3(
+    "lanes_muladd_small",
+    "``lanes_muladd``, the same bits, fast on subnormal products of non-subnormal operands",
+    lambda b, x, y, z: b.fadd(z, _emit_mul_small(b, x, y)),
+)
+lanes_muladd_exact = _lanes_op3(
+    "lanes_muladd_exact",
+    "``lanes_muladd``, the same bits, fast on subnormal operands",
+    lambda b, x, y, z: b.fadd(z, _emit_mul_exact(b, x, y)),
+)
+lanes_add = _lanes_op2("lanes_add", "d = a + b per lane", lambda b, x, y: b.fadd(x, y))
+lanes_mul = _lanes_op2("lanes_mul", "d = round(a * b) per lane", _emit_mul)
+
+
+@intrinsic
+def lanes_column_sums(typingctx, out, src, offset, n_rows):
+    """out[0:LANES] = sum over k < n_rows of float64(src[offset + k * LANES + lane]),
+    accumulated in ascending k from 0.0 in registers (float64 out, float32 src)."""
+    if not (isinstance(out, types.Array) and out.ndim == 1 and out.dtype == types.float64):
+        raise TypingError(f"lanes_column_sums: out must be a 1-D float64 array, got {out}")
+    _check_lane_arrays(src)
+    sig = types.void(out, src, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        vd = ir.VectorType(ir.DoubleType(), LANES)
+        total = cgutils.alloca_once_value(builder, ir.Constant(vd, [0.0] * LANES))
+        data = context.make_array(signature.args[1])(context, builder, value=args[1]).data
+        with cgutils.for_range(builder, args[3]) as loop:
+            at = builder.add(args[2], builder.mul(loop.index, ir.Constant(ir.IntType(64), LANES)))
+            row = builder.load(builder.bitcast(builder.gep(data, [at]), _VF.as_pointer()), align=4)
+            builder.store(builder.fadd(builder.load(total), builder.fpext(row, vd)), total)
+        dst = context.make_array(signature.args[0])(context, builder, value=args[0]).data
+        builder.store(builder.load(total), builder.bitcast(dst, vd.as_pointer()), align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(**_JIT)
+def aligned_zeros(n, dtype):
+    """np.zeros(n, dtype) starting on a 64-byte boundary (a LANES row never straddles cache
+    lines, which costs split loads and failed store forwarding)."""
+    item = np.zeros(1, dtype).itemsize
+    buf = np.zeros(n + 64 // item, dtype)
+    start = ((-buf.ctypes.data) % 64) // item
+    return buf[start : start + n]
+
+
+@njit(**_JIT)
+def lanes_row_flags(X, xo, n_rows, F, fo):
+    """F[fo + r] = magnitude flags (1 TINY, 2 VERY_TINY, 4 SUBNORMAL) of row r of X, r < n_rows."""
+    for r in range(n_rows):
+        F[fo + r] = lanes_flags(X, xo + r * LANES) >> 16
+
+
+@njit(inline="always", **_JIT)
+def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
+    """One thinking iteration of LANES state vectors: Y[0:N rows] = tanh(W @ X) per lane.
+
+    ops, meta: ``LaneProgram.ops`` / ``.meta``; W, X, Y: float32 arrays holding
+    the block at offsets wo, xo, yo (rows of LANES floats; W has E + 1 rows,
+    the last all zero; X and Y have ``meta[_M_ROWS]`` rows, row ZERO zero).
+    Y must not be X. FX[fo + r]: magnitude flags of X's row r (``lanes_row_flags``);
+    FY[fo + r] receives those of the new state.
+    """
+    k = 0
+    for _ in range(meta[_M_FMA]):
+        lanes_fma(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
+        k += 4
+    for _ in range(meta[_M_MULADD]):
+        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
+        if flags & 6 == 0:
+            lanes_muladd(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
+        elif flags & 4 == 0:
+            lanes_muladd_small(
+                Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
+            )
+        else:
+            lanes_muladd_exact(
+                Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
+            )
+        k += 4
+    for _ in range(meta[_M_ADD]):
+        lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])
+        k += 4
+    for _ in range(meta[_M_TAIL]):  # a few rows; opcode in the high bits of word 3
+        d = yo + ops[k]
+        c = ops[k + 3] & 0xFFFFFF
+        op = ops[k + 3] >> 24
+        if op == OP_FMA:
+            lanes_fma(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + c)
+        elif op == OP_MUL:
+            lanes_mul(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2])
+        else:
+            lanes_add(Y, d, Y, yo + ops[k + 1], Y, yo + ops[k + 2])
+        k += 4
+    for r in range(meta[_M_N]):
+        o = yo + r * LANES
+        mask = lanes_tanh(Y, o)
+        FY[fo + r] = (mask >> 16) & 7
+        if mask & SUSPECTS:
+            _finish_lanes(Y, o, mask & SUSPECTS)

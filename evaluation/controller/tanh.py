@@ -1,0 +1,347 @@
+"""The reference's tanh, ``float32(glibc tanh(float64(x)))``, exact and fast.
+
+``tanh_reference`` (one float32, njit), ``lanes_tanh`` (``LANES`` floats of a row at
+once, an intrinsic), ``tanh_inplace`` (a whole array), and the magnitude flags of a row
+(``lanes_flags``) that the lockstep kernels (lanes.py) use to choose how to multiply.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from .intrinsics import (
+    _JIT,
+    _VD,
+    _VF,
+    _VI,
+    F32,
+    LANES,
+    _bits_f32,
+    _bits_f64,
+    _check_lane_arrays,
+    _f32_bits,
+    _f64_bits,
+    _lane_ptr,
+    _libm_tanh,
+    _splat,
+    _vf,
+    _vfabs,
+    _vi,
+)
+
+# --------------------------------------------------------------------------
+# tanh: float32(glibc tanh(float64(x))), exact and fast
+# --------------------------------------------------------------------------
+#
+# Rounding a double y to float32 gives the reference's bits whenever y is
+# closer to tanh(x) than tanh(x) is to a float32 rounding midpoint (a point
+# halfway between two float32 neighbours): then y, glibc's tanh(x) (within
+# ~1 double ulp) and the exact value all round the same way. So each range
+# below computes a cheap approximation with a known error bound, checks that
+# it is not within that bound of a midpoint, and otherwise ("suspect", a few
+# in a million) calls glibc. The ranges, by |x|:
+#
+#   [0, 2^-13)     the result is x itself: tanh(x) = x (1 - x^2/3 + ...) is
+#                  within x^3/3 < ulp(x)/4 below x (checked exhaustively).
+#   [2^-13, 2^-4)  float32 arithmetic: tanh(x) = x + corr, corr = x^3 c(x^2)
+#                  (odd Taylor series to x^9, truncation < 1e-14 relative).
+#                  |corr| < x/768, so its float32 rounding errors (< 2^-20
+#                  |corr|) are tiny against ulp(x); s = fl(x + corr) and the
+#                  exact remainder r = (x + corr) - s (Fast2Sum) tell how far
+#                  x + corr is from the midpoint next to s. Vectorises at 16
+#                  float32 lanes; the controller's states live almost all here
+#                  or below.
+#   [2^-4, 9.1)    float64: tanh(a) = (1 - t) / (1 + t), t = exp(-2a) by range
+#                  reduction and a degree-12 Taylor polynomial (< 40 double
+#                  ulps in all); checked against midpoints on the double's
+#                  bits (float32 rounding drops its low 29 mantissa bits).
+#   [9.1, inf]     +-1: tanh(9.1) > 1 - 2^-25, the midpoint below 1.
+#   NaN            glibc.
+
+_IDENT_BITS = np.int32(0x39000000)  # 2^-13
+_SMALL_BITS = np.int32(0x3D800000)  # 2^-4
+_SAT_BITS = np.int32(0x4111999A)  # float32(9.1)
+_ABS = np.int32(0x7FFFFFFF)
+_SIGN = np.int32(-0x80000000)
+_EXP = np.int32(0x7F800000)
+_MANT = np.int32(0x007FFFFF)
+_TWO24 = np.int32(24 << 23)  # subtracting it from the exponent field divides by 2^24
+
+# odd Taylor series of tanh: x + x^3 (C3 + x^2 (C5 + x^2 (C7 + x^2 C9)))
+_C3, _C5, _C7, _C9 = -1.0 / 3.0, 2.0 / 15.0, -17.0 / 315.0, 62.0 / 2835.0
+_C3F, _C5F, _C7F, _C9F = F32(_C3), F32(_C5), F32(_C7), F32(_C9)
+# corr's float32 evaluation error is < 7 roundings of 2^-24 relative, < 2^-20
+# |corr| with margin; the series truncation (< 1e-14 x) and glibc's error are
+# covered by 2^-44 |x| (ulp(x) / 2 is at least 2^-25 |x|).
+_CORR_ERR = F32(2.0**-20)
+_ABS_ERR = F32(2.0**-44)
+
+# exp(-2a): fdlibm's split of ln 2 (LN2_HI has 32 trailing zero bits, so
+# k * LN2_HI is exact), round-to-integer by adding 1.5 * 2^52.
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_ROUND = 6755399441055744.0
+_E = tuple(1.0 / np.prod(np.arange(1, k + 1, dtype=np.float64)) for k in range(13))
+_E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12 = _E[2:]
+_LOW29 = np.int64((1 << 29) - 1)
+_MID29 = np.int64(1 << 28)
+_SLACK = np.int64(1024)  # double ulps: > 25x the error bound above
+
+
+@njit(inline="always", **_JIT)
+def _tanh_small(x):
+    """(fl32 result, suspect) for 2^-13 <= |x| < 2^-4; see the range notes."""
+    x2 = x * x
+    c = _C9F * x2 + _C7F
+    c = c * x2 + _C5F
+    c = c * x2 + _C3F
+    corr = x * (x2 * c)
+    s = x + corr
+    r = corr - (s - x)  # x + corr == s + r exactly (Fast2Sum: |x| > |corr|)
+    sb = _f32_bits(s)
+    half_ulp = _bits_f32((sb & _EXP) - _TWO24)
+    bound = abs(corr) * _CORR_ERR + abs(x) * _ABS_ERR
+    # s a power of two: the gap below it is half as wide; just call it suspect
+    suspect = abs(abs(r) - half_ulp) <= bound or (sb & _MANT) == 0
+    return s, suspect
+
+
+@njit(inline="always", **_JIT)
+def _tanh_mid(a):
+    """(tanh(a) as a double, suspect) for 2^-4 <= a < 9.1; see the range notes."""
+    z = -2.0 * a
+    kd = z * _INV_LN2 + _ROUND
+    k = _f64_bits(kd)  # the low bits hold round(z / ln 2)
+    kd = kd - _ROUND
+    r = (z - kd * _LN2_HI) - kd * _LN2_LO
+    p = _E12 * r + _E11
+    p = p * r + _E10
+    p = p * r + _E9
+    p = p * r + _E8
+    p = p * r + _E7
+    p = p * r + _E6
+    p = p * r + _E5
+    p = p * r + _E4
+    p = p * r + _E3
+    p = p * r + _E2
+    p = p * r + 1.0
+    p = p * r + 1.0
+    t = p * _bits_f64((k + 1023) << 52)  # exp(r) * 2^k
+    y = (1.0 - t) / (1.0 + t)
+    return y, abs((_f64_bits(y) & _LOW29) - _MID29) <= _SLACK
+
+
+@njit(**_JIT)
+def tanh_reference(x):
+    """``np.float32(math.tanh(np.float64(x)))`` for a float32 x, bit for bit (glibc's tanh)."""
+    ax = _f32_bits(x) & _ABS
+    if ax < _IDENT_BITS:
+        return x
+    if ax < _SMALL_BITS:
+        s, suspect = _tanh_small(x)
+        if not suspect:
+            return s
+    elif ax < _SAT_BITS:
+        y, suspect = _tanh_mid(abs(np.float64(x)))
+        if not suspect:
+            return _bits_f32(_f32_bits(F32(y)) | (_f32_bits(x) & _SIGN))
+    elif ax <= _EXP:  # up to inf
+        return _bits_f32(np.int32(0x3F800000) | (_f32_bits(x) & _SIGN))
+    return F32(_libm_tanh(np.float64(x)))
+
+
+@intrinsic
+def lanes_tanh(typingctx, a, offset):
+    """a[offset : offset + LANES] = tanh_reference(...) in place, except "suspect" lanes.
+
+    Returns a bit mask: bit j (j < LANES) = lane j could not be settled (NaN, or too
+    near a rounding midpoint: a few in a million) and is left unchanged for the
+    caller to finish with ``tanh_reference``; bits ``TINY``, ``VERY_TINY`` and
+    ``SUBNORMAL`` describe the results (see ``lanes_flags``). Each lane does the
+    arithmetic of its range in ``tanh_reference`` (``_tanh_small`` in float32,
+    subnormal-free: lanes below 2^-13 compute on 0 and keep x, their result;
+    ``_tanh_mid`` in float64, only when some lane needs it).
+    """
+    _check_lane_arrays(a)
+    sig = types.int64(a, types.intp)
+
+    def codegen(context, builder, signature, args):
+        b = builder
+        i64, mask_ty = ir.IntType(64), ir.IntType(LANES)
+        ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
+        x0 = b.load(ptr, align=4)
+        ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
+        flags = _magnitude_flags(b, ax)  # tiny inputs are their own results
+        tiny = b.icmp_unsigned("<", ax, _vi(_IDENT_BITS))
+        # Rows whose lanes are all below 2^-13 (common: a neuron far from the inputs
+        # is tiny in every episode) keep x as it is: skip the arithmetic.
+        all_tiny = b.icmp_unsigned(
+            "==", b.bitcast(tiny, mask_ty), ir.Constant(mask_ty, (1 << LANES) - 1)
+        )
+        entry = b.block
+        work = b.append_basic_block("tanh_lanes_work")
+        mid = b.append_basic_block("tanh_lanes_mid")
+        join = b.append_basic_block("tanh_lanes_join")
+        done = b.append_basic_block("tanh_lanes_done")
+        b.cbranch(all_tiny, done, work)
+
+        # [2^-13, 2^-4): _tanh_small on every lane
+        b.position_at_end(work)
+        big = b.icmp_unsigned(">=", ax, _vi(_SMALL_BITS))  # also inf and NaN
+        x = b.select(b.or_(tiny, big), _vf(0.0), x0)
+        x2 = b.fmul(x, x)
+        c = b.fadd(b.fmul(_vf(_C9F), x2), _vf(_C7F))
+        c = b.fadd(b.fmul(c, x2), _vf(_C5F))
+        c = b.fadd(b.fmul(c, x2), _vf(_C3F))
+        corr = b.fmul(x, b.fmul(x2, c))
+        s = b.fadd(x, corr)
+        r = b.fsub(corr, b.fsub(s, x))
+        sb = b.bitcast(s, _VI)
+        half_ulp = b.bitcast(b.sub(b.and_(sb, _vi(_EXP)), _vi(_TWO24)), _VF)
+        bound = b.fadd(b.fmul(_vfabs(b, corr), _vf(_CORR_ERR)), b.fmul(_vfabs(b, x), _vf(_ABS_ERR)))
+        near = b.fcmp_ordered("<=", _vfabs(b, b.fsub(_vfabs(b, r), half_ulp)), bound)
+        pow2 = b.icmp_unsigned("==", b.and_(sb, _vi(_MANT)), _vi(0))
+        small_suspect = b.and_(b.or_(near, pow2), b.not_(b.or_(tiny, big)))
+        # the float64 range only if some lane is in [2^-4, 9.1) or NaN (saturated
+        # lanes, common in strongly driven networks, just take +-1 below)
+        sat = b.and_(big, b.icmp_unsigned(">=", ax, _vi(_SAT_BITS)))
+        needs_mid = b.xor(big, b.and_(sat, b.icmp_unsigned("<=", ax, _vi(_EXP))))
+        any_mid = b.icmp_unsigned("!=", b.bitcast(needs_mid, mask_ty), ir.Constant(mask_ty, 0))
+        one = b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
+        work_end = b.block
+        b.cbranch(any_mid, mid, join)
+
+        # [2^-4, inf] and NaN: _tanh_mid in float64, +-1 from 9.1 on, NaN suspect
+        b.position_at_end(mid)
+        mid_y, mid_suspect = _emit_tanh_mid(b, x0, ax)
+        mid_end = b.block
+        b.branch(join)
+
+        b.position_at_end(join)
+        big_y = b.phi(_VF)
+        big_y.add_incoming(one, work_end)  # every big lane saturated (or none)
+        big_y.add_incoming(mid_y, mid_end)
+        big_suspect = b.phi(mid_suspect.type)
+        big_suspect.add_incoming(ir.Constant(mid_suspect.type, [0] * LANES), work_end)
+        big_suspect.add_incoming(mid_suspect, mid_end)
+        took_mid = b.phi(i64)  # for profiling: which ranges were computed
+        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_SMALL), work_end)
+        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_SMALL | _COMPUTED_MID), mid_end)
+        suspect = b.or_(small_suspect, b.and_(big, big_suspect))
+        y = b.select(big, big_y, s)
+        b.store(b.select(b.or_(tiny, suspect), x0, y), ptr, align=4)
+        mask = b.or_(b.zext(b.bitcast(suspect, mask_ty), i64), took_mid)
+        join_end = b.block
+        b.branch(done)
+
+        b.position_at_end(done)
+        result = b.phi(i64)
+        result.add_incoming(ir.Constant(i64, 0), entry)
+        result.add_incoming(mask, join_end)
+        return b.or_(result, flags)
+
+    return sig, codegen
+
+
+def _emit_tanh_mid(b, x0, ax):
+    """(float32 results, suspect mask) of the lanes with |x| >= 2^-4: ``_tanh_mid`` on
+    a clamped to [2^-4, 9.1] (other lanes compute garbage), +-1 from 9.1 to inf,
+    NaN suspect."""
+    vl = ir.VectorType(ir.IntType(64), LANES)
+
+    def cd(v):
+        return _splat(_VD, float(v))
+
+    def cl(v):
+        return _splat(vl, int(v))
+
+    a = b.fpext(b.bitcast(ax, _VF), _VD)
+    a = b.select(b.fcmp_ordered("<", a, cd(2.0**-4)), cd(2.0**-4), a)
+    a = b.select(b.fcmp_ordered(">", a, cd(9.1)), cd(9.1), a)
+    z = b.fmul(cd(-2.0), a)
+    kd = b.fadd(b.fmul(z, cd(_INV_LN2)), cd(_ROUND))
+    k = b.bitcast(kd, vl)
+    kd = b.fsub(kd, cd(_ROUND))
+    r = b.fsub(b.fsub(z, b.fmul(kd, cd(_LN2_HI))), b.fmul(kd, cd(_LN2_LO)))
+    p = b.fadd(b.fmul(cd(_E12), r), cd(_E11))
+    for coef in (_E10, _E9, _E8, _E7, _E6, _E5, _E4, _E3, _E2, 1.0, 1.0):
+        p = b.fadd(b.fmul(p, r), cd(coef))
+    t = b.fmul(p, b.bitcast(b.shl(b.add(k, cl(1023)), cl(52)), _VD))
+    y = b.fdiv(b.fsub(cd(1.0), t), b.fadd(cd(1.0), t))
+    low = b.sub(b.and_(b.bitcast(y, vl), cl(_LOW29)), cl(_MID29))
+    near = b.icmp_signed(
+        "<=", b.select(b.icmp_signed("<", low, cl(0)), b.neg(low), low), cl(_SLACK)
+    )
+    sat = b.icmp_unsigned(">=", ax, _vi(_SAT_BITS))
+    nan = b.icmp_unsigned(">", ax, _vi(_EXP))
+    f = b.bitcast(b.select(sat, _vf(1.0), b.fptrunc(y, _VF)), _VI)
+    f = b.bitcast(b.or_(f, b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)  # x's sign
+    suspect = b.or_(b.and_(near, b.not_(sat)), nan)
+    return f, suspect
+
+
+# Magnitude flags of a row, for choosing how to multiply by it (see lanes.py's
+# ``_emit_mul_small``):
+# TINY: some lane has 0 < |v| < 2^-63, so a product of two such rows can be subnormal;
+# VERY_TINY: some lane has 0 < |v| < 2^-100, so even a product with a weight of
+# magnitude >= 2^-26 can be; SUBNORMAL: some lane is subnormal. (Bits 16.. of the
+# lanes_tanh / lanes_flags results; ``lanes_row_flags`` (lanes.py) stores them shifted
+# to 1, 2, 4.)
+TINY = 1 << 16
+VERY_TINY = 1 << 17
+SUBNORMAL = 1 << 18
+_COMPUTED_SMALL = 1 << 19  # (lanes_tanh: which ranges it computed, for profiling)
+_COMPUTED_MID = 1 << 20
+SUSPECTS = (1 << LANES) - 1
+
+
+def _magnitude_flags(b, ax):
+    """TINY | VERY_TINY | SUBNORMAL bits (as i64) of a row, from its lanes' |bits| ``ax``."""
+    i64 = ir.IntType(64)
+    nonzero = b.icmp_unsigned("!=", ax, _vi(0))
+    out = ir.Constant(i64, 0)
+    for bit, bound in ((TINY, 2.0**-63), (VERY_TINY, 2.0**-100), (SUBNORMAL, 2.0**-126)):
+        below = b.and_(nonzero, b.icmp_unsigned("<", ax, _vi(int(F32(bound).view(np.uint32)))))
+        anyb = b.icmp_unsigned(
+            "!=", b.bitcast(below, ir.IntType(LANES)), ir.Constant(ir.IntType(LANES), 0)
+        )
+        out = b.or_(out, b.select(anyb, ir.Constant(i64, bit), ir.Constant(i64, 0)))
+    return out
+
+
+@intrinsic
+def lanes_flags(typingctx, a, offset):
+    """The ``TINY`` / ``VERY_TINY`` / ``SUBNORMAL`` bits of the row a[offset : offset + LANES]."""
+    _check_lane_arrays(a)
+
+    def codegen(context, builder, signature, args):
+        ptr = _lane_ptr(context, builder, signature.args[0], args[0], args[1])
+        ax = builder.and_(builder.bitcast(builder.load(ptr, align=4), _VI), _vi(_ABS))
+        return _magnitude_flags(builder, ax)
+
+    return types.int64(a, types.intp), codegen
+
+
+@njit(inline="always", **_JIT)
+def _finish_lanes(a, offset, mask):
+    """Settle the lanes ``lanes_tanh`` left (bit j of mask = a[offset + j])."""
+    for j in range(LANES):
+        if (mask >> j) & 1:
+            a[offset + j] = tanh_reference(a[offset + j])
+
+
+@njit(**_JIT)
+def tanh_inplace(a):
+    """a[:] = tanh_reference(a) (contiguous float32 array), LANES at a time."""
+    n = a.shape[0]
+    full = n - n % LANES
+    for o in range(0, full, LANES):
+        mask = lanes_tanh(a, o) & SUSPECTS
+        if mask:
+            _finish_lanes(a, o, mask)
+    for i in range(full, n):
+        a[i] = tanh_reference(a[i])
