@@ -2,12 +2,12 @@
 
     python benchmarks/bench_controller.py
 
-For each (N, E) and W memory order ("F" = sgemv_n, the reference's; "C" =
-sgemv_t; N >= 256 with E < 16 N is the sequential sum either way), timed
-inside njit loops as an evaluator calls them: ns per ``matvec_tanh(plan, ...)``
-call, per ``matvec_tanh_raw(code, work, ...)`` call, per ``matvec_f32_raw``
-call (the product alone); then ns per NumPy ``np.tanh(W @ x)`` call with W in
-that order, the speedup of the raw form and its edges/s.
+For each (N, E), in the reference's order (C-ordered W: sgemv_t; N >= 256 with
+E < 16 N: the sequential sum), timed inside njit loops as an evaluator calls
+them: ns per ``matvec_tanh(plan, ...)`` call, per ``matvec_tanh_raw(code, work,
+...)`` call, per ``matvec_f32_raw`` call (the product alone); then ns per NumPy
+``np.tanh(W @ x)`` call with the reference's C-ordered W, the speedup of the raw
+form and its edges/s.
 Every iteration feeds its output back as the next state (x <- 0.9 tanh(W x)
 + 0.01, the same in both loops), so calls cannot overlap: this is latency,
 as in the controller's chain of thinking steps.
@@ -20,6 +20,7 @@ from functools import partial
 
 import numpy as np
 from morphoplast.evaluation.controller import (
+    REFERENCE_W_ORDER,
     dense_weights,
     matvec_f32_raw,
     matvec_tanh,
@@ -100,11 +101,8 @@ def main() -> None:
         post, pre = keys // n, keys % n
         w = rng.normal(0, 1, e).astype(np.float32)
         x0 = rng.uniform(-1, 1, n).astype(np.float32)
-        for w_order in ("F", "C"):
-            plan = prepare_matvec(n, post, pre, w_order=w_order)
-            if plan.sequential and w_order == "C":
-                continue  # the same sequential sum
-            _bench_one(plan, post, pre, w, x0, w_order)
+        plan = prepare_matvec(n, post, pre)  # the reference's rule: sgemv_t or sequential
+        _bench_one(plan, post, pre, w, x0, REFERENCE_W_ORDER)
 
 
 if __name__ == "__main__":
