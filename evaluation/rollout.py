@@ -49,10 +49,9 @@ from .controller import (
     lanes_row_flags,
     matvec_tanh,
 )
-from .controller.intrinsics import _LANE_SHIFT
+from .controller.intrinsics import _JIT, _LANE_SHIFT
 
 F32 = np.float32
-_JIT = {"cache": True, "error_model": "numpy"}
 
 # Per-episode statistics, the last axis of the ``stats`` output array.
 TOTAL, PHASE1, LENGTH, PHASE1_LENGTH, DW1, DW2 = range(6)
