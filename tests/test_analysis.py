@@ -11,7 +11,7 @@ import pandas as pd
 import pyarrow as pa
 import pytest
 from morphoplast.runs import analysis as A
-from morphoplast.runs import analysis_figures as F
+from morphoplast.runs.analysis import figures as F
 from morphoplast.runs.schema import POOL_SCHEMA, SWEEP_SCHEMA
 from scipy import stats
 

@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
-from ..envs.tasks import STRATA  # noqa: E402
+from ...envs.tasks import STRATA  # noqa: E402
 
 LABELS = {
     "weak": "Weak",
