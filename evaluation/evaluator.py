@@ -170,6 +170,8 @@ def evaluate(
     net: Network, episodes: Episodes, points: Points, backend: str = "compiled"
 ) -> Evaluation:
     """Run every (point, seed) episode of ``net``; frozen points are computed once."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
     spec = episodes.spec
     n_points, n_seeds = len(points), len(episodes.seeds)
     if not is_evaluable(net, spec):
@@ -187,8 +189,7 @@ def evaluate(
     decays = np.array([0.0 if k is None else k[1] for k in unique])
     protocols = np.array([ALWAYS if k is None else k[2] for k in unique], dtype=np.int64)
     plastic = np.array([k is not None for k in unique])
-    run = BACKENDS[backend]
-    stats = run(net, episodes, etas, decays, protocols, plastic)[row_of]
+    stats = BACKENDS[backend](net, episodes, etas, decays, protocols, plastic)[row_of]
     return Evaluation(
         points, episodes.seeds,
         rewards=stats[..., R.TOTAL], phase1_rewards=stats[..., R.PHASE1],

@@ -226,3 +226,9 @@ def test_bad_points():
         Points.grid([0.1], [0.0], "sometimes")
     with pytest.raises(ValueError, match="finite"):
         Points.grid([float("nan")], [0.0])
+
+
+def test_unknown_backend_is_named():
+    net = Network.from_record(load_golden("cartpole_networks")[0], 4, 2)
+    with pytest.raises(ValueError, match="unknown backend 'gpu'"):
+        evaluate(net, Episodes("cartpole", seeds=(42,)), Points.one(), backend="gpu")
