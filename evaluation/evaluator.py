@@ -3,8 +3,10 @@
 Every other part of the project (GA fitness, sweeps, controls, ``morphoplast evaluate``)
 calls :func:`evaluate`. Points with eta = 0 are the frozen network whatever their lambda or
 protocol, so they are run once and shared (the baseline costs one point, not one per
-grid point). ``backend="gym"`` runs the same episodes on the real gymnasium environments
-with the plain NumPy controller (the oracle; slow).
+grid point). Backends: ``"compiled"`` (default) runs the lockstep kernel of
+:mod:`.rollout`; ``"scalar"`` its plain one-episode-at-a-time twin, which tests compare it
+with; ``"gym"`` the same episodes on the real gymnasium environments with the plain NumPy
+controller (the oracle; slow).
 """
 
 from __future__ import annotations
