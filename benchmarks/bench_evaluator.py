@@ -31,16 +31,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from golden import load_golden  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
+from morphoplast.runs.cli import compose  # noqa: E402
+from morphoplast.runs.sweep import sweep_spec  # noqa: E402
 
 SEEDS = tuple(range(42, 62))
 PUBLISHED_SECONDS_PER_EVALUATION = 2 * 1.5  # CartPole, competent 100 neurons, baseline again
-PRIMARY_ETAS = (-0.05, -0.04, -0.03, -0.025, -0.02, -0.015, -0.01, -0.005, 0.0, 0.005, 0.01,
-                0.015, 0.02, 0.03, 0.05)  # fmt: skip
+# the grids of the primary CartPole and the static Acrobot sweeps (conf/study/)
 GRIDS = {
-    "cartpole": Points.grid(PRIMARY_ETAS, (0.0, 1e-5, 1e-4, 1e-3, 1e-2)),
-    "acrobot": Points.grid(
-        (-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2), (0.0, 0.01)
-    ),
+    task: sweep_spec(compose("sweep", [f"study={study}"])).points()
+    for task, study in (("cartpole", "primary"), ("acrobot", "acrobot_static"))
 }
 DIMS = {"cartpole": (4, 2), "acrobot": (6, 3)}
 

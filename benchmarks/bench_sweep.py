@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 import os
 import resource
@@ -29,93 +28,24 @@ from pathlib import Path
 
 import numpy as np
 from morphoplast.development import grow_network, random_genome
+from morphoplast.runs.cli import compose
 from morphoplast.runs.pool import PoolSpec, genome_chunk
-from morphoplast.runs.sweep import SweepSpec, network_rows
+from morphoplast.runs.sweep import SweepSpec, network_rows, sweep_spec
 
-GOLDEN = Path(__file__).resolve().parents[2] / "shared" / "golden"
-SEEDS = tuple(range(42, 62))
-PRIMARY = dict(
-    etas=(
-        -0.05,
-        -0.04,
-        -0.03,
-        -0.025,
-        -0.02,
-        -0.015,
-        -0.01,
-        -0.005,
-        0.0,
-        0.005,
-        0.01,
-        0.015,
-        0.02,
-        0.03,
-        0.05,
-    ),
-    decays=(0.0, 1e-5, 1e-4, 1e-3, 1e-2),
-)
-EXTENDED = dict(
-    etas=tuple(
-        sorted(
-            {0.0}
-            | {
-                s * v
-                for s in (1, -1)
-                for v in (
-                    0.005,
-                    0.01,
-                    0.02,
-                    0.03,
-                    0.05,
-                    0.07,
-                    0.1,
-                    0.15,
-                    0.2,
-                    0.25,
-                    0.3,
-                    0.35,
-                    0.4,
-                    0.45,
-                    0.5,
-                )
-            }
-        )
-    ),
-    decays=(0.0, 1e-4, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1),
-)
-NS22 = dict(
-    etas=(-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2), decays=(0.0, 0.01)
-)
-DOSE = dict(etas=(-0.2, -0.1, -0.05, -0.03, -0.01, 0.0), decays=(0.01,))
-ACRO_EXT = dict(
-    etas=tuple(
-        sorted(
-            {0.0}
-            | {
-                s * v
-                for s in (1, -1)
-                for v in (
-                    5e-5,
-                    1e-4,
-                    3e-4,
-                    5e-4,
-                    7e-4,
-                    1e-3,
-                    2e-3,
-                    3e-3,
-                    5e-3,
-                    7e-3,
-                    0.01,
-                    0.02,
-                    0.03,
-                    0.05,
-                    0.1,
-                )
-            }
-        )
-    ),
-    decays=(0.0, 1e-4, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1),
-)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from golden import load_golden  # noqa: E402
+
+# Each experiment's grid, seeds, variant, switch steps and protocol: its study config,
+# exactly as ``morphoplast sweep study=<name>`` runs it.
+KINDS = {
+    "primary": "primary",
+    "extended": "extended",
+    "nonstationary": "nonstationary_heavy_pole",
+    "off_on": "off_on_heavy_pole",
+    "dose": "dose_response",
+    "acrobot_static": "acrobot_static",
+    "acrobot_ns": "acrobot_nonstationary",
+}
 # Published pool composition (paper, section 3.2 / Acrobot section 4.4)
 CARTPOLE_STRATA = {
     "weak": 47_638,
@@ -127,11 +57,6 @@ CARTPOLE_STRATA = {
 ACROBOT_NONWEAK = 513
 CONTROL_NETWORKS = 11_810
 PUBLISHED_CORE_HOURS = 7_700
-
-
-def golden(name: str) -> list[dict]:
-    with gzip.open(GOLDEN / f"{name}.jsonl.gz", "rt") as fh:
-        return [json.loads(line) for line in fh]
 
 
 def pool_rows_of(records: list[dict]) -> list[dict]:
@@ -148,14 +73,15 @@ def pool_rows_of(records: list[dict]) -> list[dict]:
     ]
 
 
-def seconds_per_point(task, grid, variant, switch_steps, protocol, rows) -> float:
-    spec = SweepSpec(
-        task, grid["etas"], grid["decays"], SEEDS, variant, switch_steps, protocol, "hebbian_decay"
-    )
+def study(name: str) -> SweepSpec:
+    return sweep_spec(compose("sweep", [f"study={name}"]))
+
+
+def seconds_per_point(spec: SweepSpec, rows) -> float:
     network_rows(spec, rows[:1])  # compile / warm caches
     t0 = time.perf_counter()
     network_rows(spec, rows)
-    points = len(rows) * len(grid["etas"]) * len(grid["decays"]) * len(switch_steps)
+    points = len(rows) * len(spec.points()) * len(spec.switch_steps)
     return (time.perf_counter() - t0) / points
 
 
@@ -167,7 +93,7 @@ def main() -> None:
     parser.add_argument("--memory-networks", type=int, nargs=2, default=(200, 800))
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    cartpole = [r for r in golden("cartpole_networks") if r["stratum"] != "weak"]
+    cartpole = [r for r in load_golden("cartpole_networks") if r["stratum"] != "weak"]
     by_stratum = {}
     for s in ("low_mid", "high_mid", "near_perfect", "perfect"):
         group = [r for r in cartpole if r["stratum"] == s]
@@ -184,19 +110,17 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores; per-core figures from one process")
 
     # 1. cost per network x point, by stratum and kind
-    kinds = {
-        "primary": ("cartpole", PRIMARY, None, (None,), "always"),
-        "extended": ("cartpole", EXTENDED, None, (None,), "always"),
-        "nonstationary": ("cartpole", NS22, "heavy_pole", (200,), "always"),
-        "off_on": ("cartpole", NS22, "heavy_pole", (200,), "off_on"),
-        "dose": ("cartpole", DOSE, "heavy_pole", (100, 200, 300, 400), "always"),
-    }
+    specs = {kind: study(name) for kind, name in KINDS.items()}
+
+    def size(kind: str) -> int:  # network x point evaluations per network
+        return len(specs[kind].points()) * len(specs[kind].switch_steps)
+
     cost = {}
-    for kind, (task, grid, variant, steps, protocol) in kinds.items():
+    for kind in ("primary", "extended", "nonstationary", "off_on", "dose"):
         for s, rows in by_stratum.items():
-            if kind != "primary" and s == "weak" and kind != "extended":
-                continue
-            cost[kind, s] = seconds_per_point(task, grid, variant, steps, protocol, rows)
+            if s == "weak" and kind not in ("primary", "extended"):
+                continue  # the other experiments exclude weak networks
+            cost[kind, s] = seconds_per_point(specs[kind], rows)
     primary_rate = {s: 1 / cost["primary", s] for s in by_stratum}
     print("\nprimary sweep, evaluations (network x point x 20 episodes) per second per core:")
     for s, rate in primary_rate.items():
@@ -209,16 +133,16 @@ def main() -> None:
     )
 
     acro = pool_rows_of(
-        [r for r in golden("acrobot_networks") if r["stratum"] != "weak"][
+        [r for r in load_golden("acrobot_networks") if r["stratum"] != "weak"][
             : max(2, args.per_stratum // 2)
         ]
     )
     acro_cost = {
-        "acrobot_static": seconds_per_point("acrobot", NS22, None, (None,), "always", acro),
-        "acrobot_ns": seconds_per_point("acrobot", NS22, "link2_mass_2x", (50,), "always", acro),
+        kind: seconds_per_point(specs[kind], acro) for kind in ("acrobot_static", "acrobot_ns")
     }
     print(
-        f"  acrobot (22 points): {1 / acro_cost['acrobot_static']:.1f} evaluations/s/core "
+        f"  acrobot ({size('acrobot_static')} points): "
+        f"{1 / acro_cost['acrobot_static']:.1f} evaluations/s/core "
         f"static, {1 / acro_cost['acrobot_ns']:.1f} non-stationary"
     )
 
@@ -239,19 +163,27 @@ def main() -> None:
     def mix(kind: str, counts: dict[str, int]) -> float:
         return sum(n * cost[kind, s] for s, n in counts.items())
 
+    acrobot_points = size("acrobot_static") + len(study("acrobot_extended_static").points())
     seeds_needed = 50_000 / 0.27  # about 27% of sampled genomes are valid
     programme = {
         "pool 50,000 (185k genomes sampled)": seeds_needed * pool_seed_cost,
-        "primary 50,000 x 75": 75 * mix("primary", CARTPOLE_STRATA),
-        "extended 2,862 x 248": 248 * (mix("extended", nonweak) + 500 * cost["extended", "weak"]),
-        "non-stationary 2 variants x 2,362 x 22": 2 * 22 * mix("nonstationary", nonweak),
-        "OFF->ON 2 variants x 2,362 x 22": 2 * 22 * mix("off_on", nonweak),
-        "dose-response 2,362 x 6 x 4": 6 * 4 * mix("dose", nonweak),
+        f"primary 50,000 x {size('primary')}": size("primary") * mix("primary", CARTPOLE_STRATA),
+        f"extended 2,862 x {size('extended')}": size("extended")
+        * (mix("extended", nonweak) + 500 * cost["extended", "weak"]),
+        f"non-stationary 2 variants x 2,362 x {size('nonstationary')}": 2
+        * size("nonstationary")
+        * mix("nonstationary", nonweak),
+        f"OFF->ON 2 variants x 2,362 x {size('off_on')}": 2
+        * size("off_on")
+        * mix("off_on", nonweak),
+        f"dose-response 2,362 x {size('dose')}": size("dose") * mix("dose", nonweak),
         "Acrobot pool 5,000 genomes": 5_000 * acro_seed_cost,
-        "Acrobot 513 x (22 + 248) static + non-stationary": ACROBOT_NONWEAK
-        * 270
+        f"Acrobot 513 x {acrobot_points} static + non-stationary": ACROBOT_NONWEAK
+        * acrobot_points
         * (acro_cost["acrobot_static"] + acro_cost["acrobot_ns"]),
-        "random-RNN control 11,810 x 75": 75 * CONTROL_NETWORKS * cost["primary", "low_mid"],
+        f"random-RNN control 11,810 x {size('primary')}": size("primary")
+        * CONTROL_NETWORKS
+        * cost["primary", "low_mid"],
     }
     total = sum(programme.values())
     print("\nprojected programme on this machine (core-hours):")
