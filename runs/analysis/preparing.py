@@ -239,8 +239,10 @@ def prepare(sweep: pd.DataFrame | pa.Table, chunk_rows: int = 200_000) -> pd.Dat
     return out[list(PREPARED)].reset_index(drop=True)
 
 
-# the columns the analysis reads (everything else in SWEEP_SCHEMA is left on disk)
-SWEEP_COLUMNS = (
+# the columns the analysis reads (everything else in SWEEP_SCHEMA is left on disk): every
+# sweep's, then those only a sweep with a physics switch needs (and baseline lengths, which
+# only the raw frame carries)
+_EVERY_SWEEP = (
     "network_id",
     "source",
     "stratum",
@@ -251,11 +253,9 @@ SWEEP_COLUMNS = (
     "decay",
     "rewards",
     "baseline_rewards",
-    "lengths",
-    "phase1_mean_abs_dw",
-    "phase2_mean_abs_dw",
-    "baseline_lengths",
 )
+_SWITCH_ONLY = ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw")
+SWEEP_COLUMNS = (*_EVERY_SWEEP, *_SWITCH_ONLY, "baseline_lengths")
 
 
 def load_sweep(path: str | Path, raw: bool = False, batch_rows: int = 200_000) -> pd.DataFrame:
@@ -274,28 +274,11 @@ def load_sweep(path: str | Path, raw: bool = False, batch_rows: int = 200_000) -
     names = dataset.schema.names
     if raw:
         return dataset.to_table(columns=[c for c in SWEEP_COLUMNS if c in names]).to_pandas()
-    cols = [
-        c
-        for c in (
-            "network_id",
-            "source",
-            "stratum",
-            "variant",
-            "switch_step",
-            "protocol",
-            "eta",
-            "decay",
-            "rewards",
-            "baseline_rewards",
-        )
-        if c in names
-    ]
+    cols = [c for c in _EVERY_SWEEP if c in names]
     if "switch_step" in names:
         switch = dataset.to_table(columns=["switch_step"]).column("switch_step")
         if pc.any(pc.is_valid(switch)).as_py():
-            cols += [
-                c for c in ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw") if c in names
-            ]
+            cols += [c for c in _SWITCH_ONLY if c in names]
     parts, offset = [], 0
     for batch in dataset.to_batches(
         columns=cols, batch_size=batch_rows, batch_readahead=2, fragment_readahead=1
