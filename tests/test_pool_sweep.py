@@ -75,20 +75,16 @@ def test_rerunning_a_pool_keeps_it(pool_dir):
     assert result.returncode == 2 and "different dataset" in result.stderr
 
 
+def _control_pool(source, out):
+    return main(
+        ["pool", "control.enabled=true", f"control.source_pool={source}", "executor=serial",
+         f"out={out}"]
+    )  # fmt: skip
+
+
 def test_random_rnn_control_pool(pool_dir, tmp_path):
     out = tmp_path / "control"
-    assert (
-        main(
-            [
-                "pool",
-                "control.enabled=true",
-                f"control.source_pool={pool_dir}",
-                "executor=serial",
-                f"out={out}",
-            ]
-        )
-        == 0
-    )
+    assert _control_pool(pool_dir, out) == 0
     control = pd.read_parquet(out)
     pool = pd.read_parquet(pool_dir).set_index("network_id")
     competent = pool[pool.stratum != "weak"]
@@ -106,18 +102,7 @@ def test_random_rnn_control_pool(pool_dir, tmp_path):
         assert connected_components(graph, directed=True, connection="weak")[0] == 1
         assert list(row.baseline_seeds) == list(src.baseline_seeds)
     again = tmp_path / "again"
-    assert (
-        main(
-            [
-                "pool",
-                "control.enabled=true",
-                f"control.source_pool={pool_dir}",
-                "executor=serial",
-                f"out={again}",
-            ]
-        )
-        == 0
-    )
+    assert _control_pool(pool_dir, again) == 0
     pd.testing.assert_frame_equal(pd.read_parquet(again), control)  # seeded
 
 
