@@ -22,7 +22,7 @@ from ..development.network import Network
 from ..envs.physics import make_env
 from ..envs.tasks import TaskSpec, task_spec
 from ..envs.twins import initial_states, variant_params
-from ..plasticity.rules import ALWAYS, get_rule, protocol_code
+from ..plasticity.rules import ALWAYS, get_rule, hebbian_decay, protocol_code
 from . import rollout as R
 from .controller import prepare_lanes, prepare_matvec
 
@@ -207,8 +207,9 @@ def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True
     states0, obs0 = episodes.starts
     params1, params2, switch = episodes.physics
     stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
-    # None: the published rule compiled in, so the kernel is cached on disk (rollout.py)
-    rule = None if episodes.rule == "hebbian_decay" else get_rule(episodes.rule).kernel
+    rule = get_rule(episodes.rule).kernel
+    if rule is hebbian_decay:
+        rule = None  # the published rule compiled in, so the kernel is cached on disk
     if lockstep:
         prog = prepare_lanes(plan)
         network = (prog.meta, prog.ops, prog.edges)

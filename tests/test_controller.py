@@ -726,6 +726,29 @@ def test_lockstep_rollout_equals_scalar_rollout_on_golden_networks():
         assert np.array_equal(fast, slow), rec["network_id"]
 
 
+def test_the_compiled_in_published_rule_is_the_registered_one():
+    """rollout.hebbian_decay_fma (what rule=None runs) gives the bits of
+    plasticity.rules.hebbian_decay and of its NumPy version, subnormal operands included."""
+    from morphoplast.evaluation.rollout import hebbian_decay_fma
+    from morphoplast.plasticity.rules import hebbian_decay, hebbian_decay_numpy
+
+    rng = np.random.default_rng(5)
+    n = 20_000
+    scale = np.float32(2.0) ** rng.integers(-149, 4, n).astype(np.float32)
+    p = (rng.standard_normal(n).astype(np.float32) * scale).astype(np.float32)
+    h = (rng.standard_normal(n).astype(np.float32) * scale[::-1]).astype(np.float32)
+    for eta, lam in ((0.05, 0.0), (-0.2, 0.01), (1e-4, 0.1), (0.0, 0.5)):
+        want = hebbian_decay_numpy(p, h, p, eta, lam)
+        fma = np.array(
+            [hebbian_decay_fma(a, b, a, eta, lam) for a, b in zip(p, h, strict=True)], np.float32
+        )
+        plain = np.array(
+            [hebbian_decay(a, b, a, eta, lam) for a, b in zip(p, h, strict=True)], np.float32
+        )
+        assert np.array_equal(fma.view(np.uint32), want.view(np.uint32))
+        assert np.array_equal(plain.view(np.uint32), want.view(np.uint32))
+
+
 def test_lockstep_rollout_with_a_registered_rule():
     from morphoplast.evaluation.evaluator import Episodes, Points, evaluate
     from morphoplast.plasticity.rules import register_rule
