@@ -17,13 +17,14 @@ task:
   switch_step: null
   rule: hebbian_decay
 conditions: [A, B, C]
-seeds: ${range:1000,1030}  # run seeds; generation g draws from default_rng(seed*10000+g)
+seeds: ${range:1000,1030}  # run seeds: default_rng(seed) draws generation 0, default_rng(seed*10000+g) breeds g+1
 ga:
   population: 50
   generations: 200         # after the initial one
   parents_fraction: 0.2
   elites: 2
   mutation_rate: 0.3
+  ties: reference          # reference (published, numpy's x86-simd-sort order) | stable | random
 operators:
   crossover: morphonas     # morphonas | uniform (DEAP cxUniform on the flat vector)
   mutation: morphonas      # morphonas | gaussian | polynomial (DEAP, flat vector)

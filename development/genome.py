@@ -190,8 +190,10 @@ class Genome:
         return hash(self.to_json())
 
     # -- derived ------------------------------------------------------------------------
-    def development_seed(self) -> int:
-        """The integer that seeds the reference's ``random.Random`` (spec section 1)."""
+    def reference_bytes(self) -> bytes:
+        """The byte string the reference hashes (spec section 1): a 48-byte header with the
+        eight float genes as float32, then the float64 arrays, each kernel after its (3, 3)
+        shape. It seeds development and keys the GA's fitness cache."""
         head = struct.pack(
             "iiiffffffffi",
             self.max_growth_steps,
@@ -200,14 +202,19 @@ class Genome:
             *(getattr(self, name) for name in SCALAR_FLOATS),
             self.max_axon_length,
         )
-        digest = hashlib.md5(head)
-        digest.update(self.progenitor_secretion_rates.astype("<f8").tobytes())
-        digest.update(self.neuron_secretion_rates.astype("<f8").tobytes())
-        digest.update(self.inhibition_matrix.astype("<f8").tobytes())
+        parts = [
+            head,
+            self.progenitor_secretion_rates.astype("<f8").tobytes(),
+            self.neuron_secretion_rates.astype("<f8").tobytes(),
+            self.inhibition_matrix.astype("<f8").tobytes(),
+        ]
         for kernel in self.diffusion_patterns:
-            digest.update(struct.pack("ii", 3, 3))
-            digest.update(kernel.astype("<f8").tobytes())
-        return int.from_bytes(digest.digest(), "big")
+            parts += [struct.pack("ii", 3, 3), kernel.astype("<f8").tobytes()]
+        return b"".join(parts)
+
+    def development_seed(self) -> int:
+        """The integer that seeds the reference's ``random.Random`` (spec section 1)."""
+        return int.from_bytes(hashlib.md5(self.reference_bytes()).digest(), "big")
 
 
 # -- validation helpers -------------------------------------------------------------------

@@ -1,8 +1,11 @@
-"""The co-evolution GA (spec section 7) as a short loop over a toolbox.
+"""The co-evolution GA (spec section 7, GA_EXACT.md) as a short loop over a toolbox.
 
-Generation g's randomness comes from ``default_rng(run_seed * 10000 + g)`` (g = 0 draws the
-initial population), so a run resumed from the checkpoint of generation g repeats exactly
-what an uninterrupted run does. Every generation is checkpointed atomically as JSON.
+Draw for draw the published loop: the initial population comes from
+``default_rng(run_seed)``; generation g + 1 is bred from ``default_rng(run_seed * 10000 +
+g)`` out of the evaluated generation g, ranked by :func:`.ranking.rank` (the published
+tie order by default). Nothing else draws from those generators, so a run resumed from
+the checkpoint of generation g repeats exactly what an uninterrupted run does. Every
+generation is checkpointed atomically as JSON.
 """
 
 from __future__ import annotations
@@ -17,9 +20,11 @@ from typing import Any
 import numpy as np
 
 from ..fileio import atomic_write_text
+from .ranking import TIES, rank
 from .toolbox import individual_from_dict
 
-CHECKPOINT_FORMAT = "morphoplast-ga-checkpoint/1"
+CHECKPOINT_FORMAT = "morphoplast-ga-checkpoint/2"
+TIE_STREAM = 0x7135  # spawn key of ties=random's generator, apart from the breeding draws
 
 
 @dataclass(frozen=True)
@@ -29,6 +34,7 @@ class GASettings:
     parents_fraction: float = 0.2  # top 20% are parents
     elites: int = 2
     mutation_rate: float = 0.3
+    ties: str = "reference"  # reference | stable | random (see ranking.py)
 
     def __post_init__(self) -> None:
         if self.population < 2:
@@ -48,20 +54,38 @@ class GASettings:
             )
         if not 0.0 <= self.mutation_rate <= 1.0:
             raise ValueError(f"ga.mutation_rate must be in [0, 1], got {self.mutation_rate}")
+        if self.ties not in TIES:
+            raise ValueError(f"ga.ties must be one of {', '.join(TIES)}, got {self.ties!r}")
 
     @property
     def n_parents(self) -> int:
         return max(1, round(self.parents_fraction * self.population))
 
 
-def generation_rng(run_seed: int, generation: int) -> np.random.Generator:
+def initial_rng(run_seed: int) -> np.random.Generator:
+    """Draws the initial population only."""
+    return np.random.default_rng(run_seed)
+
+
+def breeding_rng(run_seed: int, generation: int) -> np.random.Generator:
+    """Breeds generation ``generation + 1`` from the evaluated ``generation``."""
     return np.random.default_rng(run_seed * 10000 + generation)
 
 
-def breed(population, toolbox, rng: np.random.Generator, settings: GASettings) -> list:
-    """Top parents, elites copied unchanged, the rest children of two distinct parents,
-    mutated with probability ``mutation_rate``."""
-    parents = toolbox.select(population, settings.n_parents)
+def tie_rng(run_seed: int, generation: int) -> np.random.Generator:
+    """ties=random's own generator: it leaves the breeding draws as they are."""
+    return np.random.default_rng([run_seed, generation, TIE_STREAM])
+
+
+def fitnesses(population) -> np.ndarray:
+    return np.array([ind.fitness.values[0] for ind in population], dtype=np.float64)
+
+
+def breed(population, order, toolbox, rng: np.random.Generator, settings: GASettings) -> list:
+    """The next generation from one ranked (``order``: best first) and evaluated: the top
+    ``n_parents`` are parents, the first ``elites`` of them are copied unchanged, the rest
+    are children of two distinct parents, mutated with probability ``mutation_rate``."""
+    parents = [population[i] for i in order[: settings.n_parents]]
     offspring = [toolbox.clone(ind) for ind in parents[: settings.elites]]
     while len(offspring) < settings.population:
         i, j = rng.choice(len(parents), size=2, replace=False)
@@ -76,40 +100,49 @@ EvaluateMany = Callable[[list[dict[str, Any]]], list[dict[str, Any]]]
 
 
 def evaluate_population(population, evaluate_many: EvaluateMany, cache: dict) -> int:
-    """Give every individual its fitness; only genomes not in ``cache`` are evaluated, all
-    in one batch. Returns how many were evaluated."""
-    keys = [ind.key() for ind in population]
-    todo = {}
-    for ind, key in zip(population, keys, strict=True):
-        if key not in cache and key not in todo:
-            todo[key] = ind.to_dict()
-    if todo:
-        for key, result in zip(todo, evaluate_many(list(todo.values())), strict=True):
-            cache[key] = result
-    for ind, key in zip(population, keys, strict=True):
-        ind.fitness.values = (cache[key]["fitness"],)
-        ind.result = cache[key]
+    """Give every individual its fitness through the reference's cache (GA_EXACT.md 5).
+
+    All individuals are looked up first (elites too); each miss takes its own genome's
+    result and stores it under its cache key, in population order. Fitness is a pure
+    function of the individual, so this changes nothing except where two different
+    individuals share a key (float32-equal float genes, plasticity genes equal to 8
+    decimals): then a later generation's look-up gets the value stored last, as in the
+    published runs. Misses are evaluated in one batch, each distinct individual once.
+    Returns how many were evaluated."""
+    keys = [ind.cache_key() for ind in population]
+    hits = [cache.get(key) for key in keys]
+    todo: dict[str, dict] = {}
+    for ind, hit in zip(population, hits, strict=True):
+        if hit is None:
+            todo.setdefault(ind.key(), ind.to_dict())
+    results = dict(zip(todo, evaluate_many(list(todo.values())), strict=True)) if todo else {}
+    for ind, key, hit in zip(population, keys, hits, strict=True):
+        if hit is None:
+            hit = cache[key] = results[ind.key()]
+        ind.fitness.values = (hit["fitness"],)
+        ind.result = hit
     return len(todo)
 
 
 def generation_stats(generation: int, population, n_evaluated: int, seconds: float) -> dict:
-    fitness = np.array([ind.fitness.values[0] for ind in population])
+    """The published per-generation record (GA_EXACT.md section 8) and a few extras."""
+    fitness = fitnesses(population)
     eta = np.array([ind.eta for ind in population])
     decay = np.array([ind.decay for ind in population])
     best = population[int(np.argmax(fitness))]  # first of the best
     return {
         "generation": generation,
-        "best_fitness": float(fitness.max()),
-        "mean_fitness": float(fitness.mean()),
+        "best_fitness": float(fitness[int(np.argmax(fitness))]),
+        "mean_fitness": float(np.mean(fitness)),
         "median_fitness": float(np.median(fitness)),
-        "std_fitness": float(fitness.std()),
-        "viable": int(sum(ind.result["evaluated"] for ind in population)),
+        "std_fitness": float(np.std(fitness)),
+        "viable": int(np.count_nonzero(fitness > 0)),
         "best_eta": best.eta,
         "best_decay": best.decay,
-        "mean_eta": float(eta.mean()),
-        "std_eta": float(eta.std()),
-        "mean_decay": float(decay.mean()),
-        "std_decay": float(decay.std()),
+        "mean_eta": float(np.mean(eta)),
+        "std_eta": float(np.std(eta)),
+        "mean_decay": float(np.mean(decay)),
+        "std_decay": float(np.std(decay)),
         "best_reward": float(best.result["mean_reward"] if best.result["evaluated"] else "nan"),
         "best_neurons": int(best.result["n_neurons"]),
         "best_edges": int(best.result["n_edges"]),
@@ -134,7 +167,7 @@ def save_checkpoint(
         "run_seed": run_seed,
         "settings": asdict(settings),
         "generation": generation,
-        "population": [ind.to_dict() | {"fitness": ind.fitness.values[0]} for ind in population],
+        "population": [ind.to_dict() | {"result": ind.result} for ind in population],
         "history": history,
         "cache": cache,
     }
@@ -181,19 +214,18 @@ def run_ga(
     if state is None:
         history: list[dict] = []
         cache: dict = {}
-        population = None
+        population = toolbox.population(initial_rng(run_seed), settings.population)
         start = 0
-    else:
+    else:  # the evaluated generation of the checkpoint, each with its own result
         history, cache = state["history"], state["cache"]
-        population = [individual_from_dict(d) for d in state["population"]]
-        evaluate_population(population, evaluate_many, cache)  # all cached: restores results
+        population = [_restored(d) for d in state["population"]]
         start = state["generation"] + 1
     for generation in range(start, settings.generations + 1):
-        rng = generation_rng(run_seed, generation)
-        if population is None:
-            population = toolbox.population(rng, settings.population)
-        else:
-            population = breed(population, toolbox, rng, settings)
+        if generation > 0:
+            previous = generation - 1
+            order = rank(fitnesses(population), settings.ties, tie_rng(run_seed, previous))
+            rng = breeding_rng(run_seed, previous)
+            population = breed(population, order, toolbox, rng, settings)
         t0 = time.perf_counter()
         n_evaluated = evaluate_population(population, evaluate_many, cache)
         stats = generation_stats(generation, population, n_evaluated, time.perf_counter() - t0)
@@ -201,5 +233,12 @@ def run_ga(
         save_checkpoint(checkpoint, run_seed, settings, generation, population, history, cache)
         if on_generation is not None:
             on_generation(stats, population)
-    best = toolbox.select(population, 1)[0]
+    best = population[int(np.argmax(fitnesses(population)))]  # the record's best
     return RunResult(population, history, best)
+
+
+def _restored(data: dict):
+    ind = individual_from_dict(data)
+    ind.result = data["result"]
+    ind.fitness.values = (data["result"]["fitness"],)
+    return ind

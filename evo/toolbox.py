@@ -41,9 +41,17 @@ class MorphoIndividual:
         self.decay = float(decay)
 
     def key(self) -> str:
-        """The evaluation cache key: the genome and its plasticity, exactly."""
+        """The individual's identity: the genome and its plasticity, exactly."""
         text = json.dumps([self.genome.to_dict(), self.eta, self.decay])
         return hashlib.sha1(text.encode()).hexdigest()
+
+    def cache_key(self) -> str:
+        """The published GA's fitness-cache key (GA_EXACT.md section 5): the genome's
+        reference bytes (float genes as float32) and eta, lambda rounded to 8 decimals.
+        Coarser than :meth:`key`; the GA keeps its collisions, as the published runs did.
+        (+ 0.0 makes -0.0 and 0.0 one key, as they are one dict key in the reference.)"""
+        digest = hashlib.sha256(self.genome.reference_bytes()).hexdigest()
+        return f"{digest}:{round(self.eta, 8) + 0.0!r}:{round(self.decay, 8) + 0.0!r}"
 
     def to_dict(self) -> dict[str, Any]:
         return {"genome": self.genome.to_dict(), "eta": self.eta, "decay": self.decay}

@@ -268,7 +268,7 @@ def test_bad_config_fails_before_anything_runs(tmp_path, override, message):
 def test_checkpoints_are_json_not_pickle(finished_campaign):
     for ckpt in (finished_campaign / "out").glob("*/*/checkpoint.json"):
         data = json.loads(ckpt.read_text())
-        assert data["format"] == "morphoplast-ga-checkpoint/1"
+        assert data["format"] == "morphoplast-ga-checkpoint/2"
 
 
 def test_a_checkpoint_of_another_run_is_refused(tmp_path, ga_setup):
