@@ -8,8 +8,9 @@ the elites and, in condition C, the reported best eta. Three orders:
   whose sorting network puts equal values in an order that is neither index order nor
   numpy's generic introsort; the published runs used that order. We use numpy's argsort
   only after checking it on the published tie cases (``argsort_ties.json``); where it
-  fails them (another platform or numpy build) an emulation of the network is used if it
-  passes them, and otherwise ranking refuses: never a silently different order.
+  fails them (another platform or numpy build), :func:`.simd_argsort.simd_argsort`, a
+  pure emulation of the network, is used if it passes them, and otherwise ranking
+  refuses: never a silently different order.
 * ``stable``: best first, ties in population order (elites first, then children).
 * ``random``: best first, ties in a random order drawn from a generator the caller seeds
   (the GA seeds it apart from the breeding draws), to test whether a finding depends on
@@ -23,6 +24,8 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+
+from .simd_argsort import simd_argsort
 
 TIES = ("reference", "stable", "random")
 TIE_CASES = Path(__file__).with_name("argsort_ties.json")
@@ -41,23 +44,23 @@ def _reproduces_published_ties(argsort) -> bool:
     return all(np.array_equal(argsort(f), expected) for f, expected in _tie_cases())
 
 
+ARGSORTS = (np.argsort, simd_argsort)
+"""Tried in turn for ties=reference: numpy's own (fast, and the published code's call),
+then the emulation of x86-simd-sort for platforms where numpy does not dispatch to it."""
+
+
 @cache
 def reference_argsort_function():
-    """numpy's argsort if it gives the published tie order here, else the emulation of
-    x86-simd-sort if that does; raises :class:`TieOrderUnavailable` otherwise."""
-    if _reproduces_published_ties(np.argsort):
-        return np.argsort
-    try:
-        from .simd_argsort import simd_argsort
-    except ImportError:  # pragma: no cover - the emulation ships with the package
-        simd_argsort = None
-    if simd_argsort is not None and _reproduces_published_ties(simd_argsort):
-        return simd_argsort
+    """The first of :data:`ARGSORTS` that gives the published tie order on every published
+    case; raises :class:`TieOrderUnavailable` if none does."""
+    for argsort in ARGSORTS:
+        if _reproduces_published_ties(argsort):
+            return argsort
     raise TieOrderUnavailable(
-        "ga.ties=reference needs numpy.argsort's x86-simd-sort tie order (GA_EXACT.md "
-        f"section 6), and numpy {np.__version__} on this platform does not give it on the "
-        f"published cases ({TIE_CASES.name}); use ga.ties=stable or ga.ties=random, whose "
-        "runs are valid but not the published ones"
+        "ga.ties=reference needs the published tie order (numpy.argsort with x86-simd-sort, "
+        f"GA_EXACT.md section 6), and neither numpy {np.__version__} here nor the emulation "
+        f"gives it on the published cases ({TIE_CASES.name}); use ga.ties=stable or "
+        "ga.ties=random, whose runs are valid but not the published ones"
     )
 
 

@@ -15,10 +15,12 @@ import pytest
 from golden import GOLDEN_DIR, load_golden
 from morphoplast.development import random_genome
 from morphoplast.development.variation import crossover, mutate
+from morphoplast.evo import ranking
 from morphoplast.evo.algorithm import GASettings, evaluate_population, run_ga
 from morphoplast.evo.executors import make_executor
 from morphoplast.evo.fitness import individual_fitness
 from morphoplast.evo.ranking import TIE_CASES, rank
+from morphoplast.evo.simd_argsort import simd_argsort
 from morphoplast.evo.toolbox import make_individual, make_toolbox
 from morphoplast.runs.campaign import campaign_specs
 from morphoplast.runs.cli import compose
@@ -122,6 +124,23 @@ def test_packaged_tie_cases_are_the_published_ones():
 def test_reference_ranking_gives_the_published_tie_order():
     for case in json.loads(TIE_CASES.read_text())["cases"]:
         assert rank(case["fitness"], "reference").tolist() == case["ranking"], case["name"]
+
+
+def test_reference_ranking_falls_back_to_the_emulation_or_refuses(monkeypatch):
+    """Where numpy's argsort lacks the published order, the emulation ranks; if nothing
+    gives it, ties=reference refuses instead of ranking differently."""
+    stable = partial(np.argsort, kind="stable")
+    f = json.loads(TIE_CASES.read_text())["cases"][1]["fitness"]
+    monkeypatch.setattr(ranking, "ARGSORTS", (stable, simd_argsort))
+    ranking.reference_argsort_function.cache_clear()
+    assert ranking.reference_argsort_function() is simd_argsort
+    assert rank(f).tolist() == np.argsort(f)[::-1].tolist()
+    monkeypatch.setattr(ranking, "ARGSORTS", (stable,))
+    ranking.reference_argsort_function.cache_clear()
+    with pytest.raises(ranking.TieOrderUnavailable, match="use ga.ties=stable or ga.ties=random"):
+        rank(f)
+    monkeypatch.undo()
+    ranking.reference_argsort_function.cache_clear()
 
 
 def test_stable_and_random_rankings():
