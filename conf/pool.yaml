@@ -1,4 +1,4 @@
-# morphoplast pool [task=cartpole|acrobot] n_seeds=N out=DIR
+# morphoplast pool [task=cartpole|acrobot] n_seeds=N|n_valid=K out=DIR
 # Network i is the genome of seed start_seed + i (published: CartPole 3000000 on 10x10,
 # Acrobot 5000000 on 20x20); valid networks are kept with their baseline and stratum.
 defaults:
@@ -9,7 +9,8 @@ task: cartpole
 start_seed: null      # null: the task's published start seed
 size_x: null          # null: the task's published grid (CartPole 10, Acrobot 20)
 size_y: null
-n_seeds: 1000
+n_seeds: null         # sample seeds start_seed .. start_seed + n_seeds - 1 (null: 1000) ...
+n_valid: null         # ... or sample seeds in order until this many networks are valid
 growth_steps: 200
 morphogens: 3
 min_neurons: 6

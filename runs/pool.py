@@ -5,8 +5,11 @@ Network ``i`` is the genome sampled with seed ``start_seed + i``; it is kept if 
 into >= ``min_neurons`` neurons and >= ``min_edges`` edges, and its baseline is the frozen
 network on reset seeds ``seed .. seed + episodes - 1``. With the published start seeds
 (CartPole 3,000,000 on 10x10; Acrobot 5,000,000 on 20x20) this regenerates the published
-pools. ``control=true`` instead builds the random-RNN control pool from a pool's
-competent networks.
+pools. ``n_valid=K`` instead of ``n_seeds=N`` samples seeds in order until K networks are
+valid (the published CartPole pool: its 50,000 networks come from 194,821 seeds). The
+result is the first K valid networks of a larger ``n_seeds`` pool, and resumes like one.
+``control=true`` instead builds the random-RNN control pool from a pool's competent
+networks.
 """
 
 from __future__ import annotations
@@ -35,13 +38,14 @@ PUBLISHED = {
     "cartpole": {"start_seed": 3_000_000, "size": 10},
     "acrobot": {"start_seed": 5_000_000, "size": 20},
 }
+DEFAULT_SEEDS = 1000  # n_seeds when neither n_seeds nor n_valid is given
 
 
 @dataclass(frozen=True)
 class PoolSpec:
     task: str
     start_seed: int
-    n_seeds: int
+    n_seeds: int | None  # sample these many seeds, or (None) ...
     size_x: int
     size_y: int
     growth_steps: int = 200
@@ -50,14 +54,25 @@ class PoolSpec:
     min_edges: int = 5
     episodes: int = 20
     chunk: int = 500  # seeds per Parquet part
+    n_valid: int | None = None  # ... until these many networks are valid
 
     def __post_init__(self) -> None:
         task_spec(self.task)
-        for name in ("n_seeds", "size_x", "size_y", "growth_steps", "episodes", "chunk"):
+        if (self.n_seeds is None) == (self.n_valid is None):
+            raise ValueError("give n_seeds= (seeds to sample) or n_valid= (valid networks to "
+                             "keep), not both")  # fmt: skip
+        counts = ("n_seeds",) if self.n_valid is None else ("n_valid",)
+        for name in (*counts, "size_x", "size_y", "growth_steps", "episodes", "chunk"):
             if getattr(self, name) < 1:
                 raise ValueError(f"pool.{name} must be >= 1, got {getattr(self, name)}")
         if self.start_seed < 0:
             raise ValueError(f"pool.start_seed must be >= 0, got {self.start_seed}")
+
+    def settings(self) -> dict[str, Any]:
+        """The manifest's settings (an ``n_seeds`` pool's are what they always were)."""
+        settings = asdict(self)
+        del settings["n_valid" if self.n_valid is None else "n_seeds"]
+        return {"kind": "pool", **settings}
 
 
 def baseline(net: Network, task: str, seeds: list[int]) -> np.ndarray:
@@ -217,10 +232,45 @@ def _call(job):
     return fn(*args)
 
 
+def _run_until_valid(writer: PartWriter, spec: PoolSpec, executor) -> int:
+    """Chunks of ``spec.chunk`` seeds in order until ``spec.n_valid`` networks are valid;
+    the last part is cut at the n_valid-th. Parts already written count (resume)."""
+    import pyarrow.parquet as pq
+
+    index = valid = 0
+    while writer.done(index):
+        valid += pq.ParquetFile(writer.path(index)).metadata.num_rows
+        index += 1
+    window = max(2 * getattr(executor, "workers", 1), 2)
+    bar = tqdm(
+        total=spec.n_valid,
+        initial=min(valid, spec.n_valid),
+        desc="pool",
+        unit="network",
+        disable=None,
+        file=sys.stderr,
+    )
+    ran = 0
+    while valid < spec.n_valid:
+        firsts = [(index + j) * spec.chunk for j in range(window)]
+        jobs = [(genome_chunk, (spec, first, first + spec.chunk)) for first in firsts]
+        for rows in executor.map(_call, jobs):
+            rows = rows[: spec.n_valid - valid]
+            writer.write(index, rows)
+            index, valid, ran = index + 1, valid + len(rows), ran + 1
+            bar.update(len(rows))
+            if valid >= spec.n_valid:
+                break
+    bar.close()
+    return ran
+
+
 def pool_command(cfg: DictConfig) -> int:
     out = Path(cfg.out)
     executor = None
     try:
+        if cfg.n_valid is not None and (cfg.control.enabled or cfg.input):
+            raise ValueError("n_valid= applies to sampled pools, not to input= or control")
         if cfg.control.enabled:
             writer, jobs = _control_jobs(cfg, out)
         elif cfg.input:
@@ -231,10 +281,14 @@ def pool_command(cfg: DictConfig) -> int:
             start = published["start_seed"] if cfg.start_seed is None else int(cfg.start_seed)
             size_x = published["size"] if cfg.size_x is None else int(cfg.size_x)
             size_y = published["size"] if cfg.size_y is None else int(cfg.size_y)
+            n_seeds = None if cfg.n_seeds is None else int(cfg.n_seeds)
+            n_valid = None if cfg.n_valid is None else int(cfg.n_valid)
+            if n_seeds is None and n_valid is None:
+                n_seeds = DEFAULT_SEEDS
             spec = PoolSpec(
                 task,
                 start,
-                int(cfg.n_seeds),
+                n_seeds,
                 size_x,
                 size_y,
                 int(cfg.growth_steps),
@@ -243,24 +297,36 @@ def pool_command(cfg: DictConfig) -> int:
                 int(cfg.min_edges),
                 int(cfg.episodes),
                 int(cfg.chunk),
+                n_valid,
             )
-            writer = PartWriter(out, POOL_SCHEMA, {"kind": "pool", **asdict(spec)})
-            jobs = [
-                (genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds)))
-                for first in range(0, spec.n_seeds, spec.chunk)
-            ]
+            writer = PartWriter(out, POOL_SCHEMA, spec.settings())
+            jobs = (
+                [
+                    (genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds)))
+                    for first in range(0, spec.n_seeds, spec.chunk)
+                ]
+                if spec.n_valid is None
+                else None
+            )
         writer.open()
         executor = make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     except (ValueError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
     try:
-        _run_chunks(writer, jobs, executor, "pool")
+        if jobs is None:
+            _run_until_valid(writer, spec, executor)
+        else:
+            _run_chunks(writer, jobs, executor, "pool")
     finally:
         executor.close()
-    pool = read_parts(out, ["stratum"])
+    pool = read_parts(out, ["network_id", "stratum"])
     counts = pool["stratum"].value_counts().to_dict()
-    writer.finish(networks=len(pool), strata=counts)
-    print(f"pool {out}: {len(pool)} networks; strata {counts}")
+    summary: dict[str, Any] = {"networks": len(pool), "strata": counts}
+    if not (cfg.control.enabled or cfg.input) and spec.n_valid is not None:
+        summary["n_seeds"] = int(pool["network_id"].max()) + 1 if len(pool) else 0
+    writer.finish(**summary)
+    sampled = f" from {summary['n_seeds']} seeds" if "n_seeds" in summary else ""
+    print(f"pool {out}: {len(pool)} networks{sampled}; strata {counts}")
     return 0
 
 
