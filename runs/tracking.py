@@ -122,8 +122,8 @@ def store_problem(path: Path) -> str | None:
         way_out = f"it holds no runs: delete it (rm {path}) and run the command again"
     return (
         f"the MLflow store {path} is half-migrated: {reason}; a command was killed while "
-        f"the store was being created and it cannot be repaired in place. {way_out[0].upper()}{way_out[1:]} "
-        "(or use another tracking_uri=)"
+        f"the store was being created and it cannot be repaired in place. "
+        f"{way_out[0].upper()}{way_out[1:]} (or use another tracking_uri=)"
     )
 
 
