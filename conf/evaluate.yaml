@@ -13,3 +13,6 @@ variant: none
 switch_step: null   # null: the variant's default (CartPole 200, Acrobot 50)
 protocol: always
 rule: hebbian_decay
+limits:                   # bounds on one genome's development (over one: an error line)
+  max_cells: 250000       # grid cells, size_x * size_y (memory)
+  max_growth_steps: 10000 # growth steps (time)

@@ -24,3 +24,6 @@ control:              # the random-RNN control pool instead (spec section 6)
   source_pool: outputs/pools/cartpole
   per_network: 5
   seed: 7000000
+limits:                   # bounds on one genome's development (over one: an error before work)
+  max_cells: 250000       # grid cells, size_x * size_y (memory)
+  max_growth_steps: 10000 # growth steps (time)

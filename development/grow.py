@@ -15,11 +15,54 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .genome import Genome, shuffled
+from .genome import Genome, GenomeError, shuffled
 from .network import Connections
 from .reference import NEIGHBOURS, morphogen_roles
 
 _NEIGHBOURS = np.array(NEIGHBOURS, dtype=np.int64)
+
+
+class DevelopmentLimitError(GenomeError):
+    """A valid genome whose development is over a :class:`DevelopmentLimits` bound."""
+
+
+@dataclass(frozen=True)
+class DevelopmentLimits:
+    """What one development may cost, so one genome cannot exhaust memory or stall a batch.
+
+    Memory grows with the grid (``size_x * size_y`` cells), time with cells x steps. The
+    published genomes are 10x10 / 20x20 with 200 steps; evolution moves a grid side by 1
+    and the step count by up to 20 per mutation, so GA genomes stay far inside the defaults.
+    """
+
+    max_cells: int = 250_000  # e.g. a 500 x 500 grid
+    max_growth_steps: int = 10_000
+
+    def __post_init__(self) -> None:
+        for name in ("max_cells", "max_growth_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"limits.{name} must be a positive integer, got {value!r}")
+
+    def check_shape(self, size_x: int, size_y: int, max_growth_steps: int) -> None:
+        """Raise :class:`DevelopmentLimitError` naming the field and the limit it breaks."""
+        cells = size_x * size_y
+        if cells > self.max_cells:
+            raise DevelopmentLimitError(
+                f"genome fields 'size_x' x 'size_y': a {size_x} x {size_y} grid has {cells} "
+                f"cells, over the development limit limits.max_cells = {self.max_cells}"
+            )
+        if max_growth_steps > self.max_growth_steps:
+            raise DevelopmentLimitError(
+                f"genome field 'max_growth_steps': {max_growth_steps} is over the development "
+                f"limit limits.max_growth_steps = {self.max_growth_steps}"
+            )
+
+    def check(self, genome: Genome) -> None:
+        self.check_shape(genome.size_x, genome.size_y, genome.max_growth_steps)
+
+
+DEFAULT_LIMITS = DevelopmentLimits()
 
 
 @dataclass
@@ -48,7 +91,7 @@ class GridState:
             neuron=np.zeros((X, Y), dtype=np.int64),
             progenitor=np.zeros((X, Y), dtype=np.int64),
             position=np.zeros((cells, 2), dtype=np.int64),
-            axon=np.zeros((cells, genome.max_axon_length, 2), dtype=np.int64),
+            axon=np.zeros((cells, axon_capacity(genome), 2), dtype=np.int64),
             axon_len=np.zeros(cells, dtype=np.int64),
             counters=np.array([2, 0], dtype=np.int64),
             event_source=np.zeros(64, dtype=np.int64),
@@ -68,6 +111,13 @@ class GridState:
 
     def copy(self) -> GridState:
         return GridState(self.step, *(getattr(self, f).copy() for f in _ARRAY_FIELDS))
+
+
+def axon_capacity(genome: Genome) -> int:
+    """Positions an axon can ever hold: at most max_axon_length, but it never revisits a
+    cell (<= size_x * size_y) and grows by one per step from its soma (<= steps + 1); so a
+    huge max_axon_length costs no memory and grows the same network."""
+    return min(genome.max_axon_length, genome.size_x * genome.size_y, genome.max_growth_steps + 1)
 
 
 _ARRAY_FIELDS = (
@@ -379,15 +429,22 @@ def finish(state: GridState, genome: Genome) -> Connections:
     )
 
 
-def develop(genome: Genome) -> Connections:
-    """Grow ``genome`` into its network."""
+def develop(genome: Genome, limits: DevelopmentLimits | None = DEFAULT_LIMITS) -> Connections:
+    """Grow ``genome`` into its network; a genome over ``limits`` (None: no limits) raises
+    :class:`DevelopmentLimitError` before any work."""
+    if limits is not None:
+        limits.check(genome)
     state = step(GridState.start(genome), genome, genome.max_growth_steps)
     return finish(state, genome)
 
 
-def develop_snapshots(genome: Genome, steps: list[int]) -> tuple[Connections, list[GridState]]:
+def develop_snapshots(
+    genome: Genome, steps: list[int], limits: DevelopmentLimits | None = DEFAULT_LIMITS
+) -> tuple[Connections, list[GridState]]:
     """Grow ``genome``, keeping a copy of the grid after each of ``steps`` (1-based; the
     last step of development is ``genome.max_growth_steps``)."""
+    if limits is not None:
+        limits.check(genome)
     state = GridState.start(genome)
     snapshots = []
     for target in sorted(set(min(max(s, 0), genome.max_growth_steps) for s in steps)):

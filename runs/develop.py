@@ -7,8 +7,9 @@ import sys
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from ..development import GenomeError, grow_network
-from ..envs.tasks import task_spec
+from ..development import Genome, GenomeError, Network, controller_network
+from ..development.grow import DevelopmentLimits, develop
+from ..envs.tasks import TaskSpec, task_spec
 from ..fileio import atomic_write
 from .errors import UsageError
 from .records import (
@@ -34,9 +35,31 @@ def _records(path: str):
         raise UsageError(str(exc)) from None
 
 
+def limits_of(cfg: DictConfig) -> DevelopmentLimits:
+    """The command's ``limits`` (grid cells, growth steps) on one genome's development."""
+    try:
+        return DevelopmentLimits(int(cfg.limits.max_cells), int(cfg.limits.max_growth_steps))
+    except (ValueError, TypeError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def grow(genome: Genome, spec: TaskSpec, limits: DevelopmentLimits) -> Network:
+    """``genome``'s controller for the task. Over ``limits``, or needing more memory than
+    there is, it raises a GenomeError (an error line) instead of stopping the command."""
+    try:
+        return controller_network(develop(genome, limits), spec.obs_dim, spec.n_actions)
+    except MemoryError:
+        raise GenomeError(
+            f"out of memory developing this genome (a {genome.size_x} x {genome.size_y} grid, "
+            f"max_axon_length {genome.max_axon_length}); lower limits.max_cells to refuse "
+            "such genomes before they are developed"
+        ) from None
+
+
 def develop_command(cfg: DictConfig) -> int:
     """One JSONL line per input record, in input order; bad records become error lines."""
     spec = _task(cfg)
+    limits = limits_of(cfg)
     records = _records(cfg.input)
     failures = 0
     with atomic_write(cfg.out) as out:
@@ -44,7 +67,7 @@ def develop_command(cfg: DictConfig) -> int:
             records, desc="develop", unit="genome", disable=None, file=sys.stderr
         ):
             try:
-                net = grow_network(genome_of(record), spec.obs_dim, spec.n_actions)
+                net = grow(genome_of(record), spec, limits)
                 write_jsonl_line(out, net.to_record())
             except GenomeError as exc:
                 failures += 1
@@ -73,6 +96,11 @@ def show_command(cfg: DictConfig) -> int:
         genome = genome_of(record)
     except GenomeError as exc:
         raise UsageError(f"line {line}: {exc}") from None
-    conn = development_figure(genome, spec.obs_dim, spec.n_actions, cfg.out, steps=tuple(cfg.steps))
+    try:
+        conn = development_figure(
+            genome, spec.obs_dim, spec.n_actions, cfg.out, steps=tuple(cfg.steps)
+        )
+    except GenomeError as exc:  # over the (default) development limits
+        raise UsageError(f"line {line}: {exc}") from None
     print(f"wrote {cfg.out}: {conn.n_neurons} neurons, {conn.n_edges} connections")
     return 0

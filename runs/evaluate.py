@@ -15,10 +15,11 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from ..development import GenomeError, grow_network
+from ..development import GenomeError
 from ..envs.tasks import task_spec
 from ..evaluation.evaluator import Episodes, Points, evaluate
 from ..fileio import atomic_write
+from .develop import grow, limits_of
 from .errors import UsageError
 from .records import (
     InputError,
@@ -99,6 +100,7 @@ def _floats(a: np.ndarray) -> list:
 def evaluate_command(cfg: DictConfig) -> int:
     episodes, points = command_settings(cfg)
     spec = task_spec(cfg.task)
+    limits = limits_of(cfg)
     try:
         records = read_records(cfg.input)
     except InputError as exc:
@@ -108,7 +110,7 @@ def evaluate_command(cfg: DictConfig) -> int:
         progress = tqdm(records, desc="evaluate", unit="genome", disable=None, file=sys.stderr)
         for index, (line, record) in enumerate(progress):
             try:
-                net = grow_network(genome_of(record), spec.obs_dim, spec.n_actions)
+                net = grow(genome_of(record), spec, limits)
                 line_episodes, line_points = line_settings(record, episodes, points, cfg.protocol)
                 ev = evaluate(net, line_episodes, line_points)
             except (GenomeError, ValueError, TypeError) as exc:

@@ -24,11 +24,13 @@ import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from ..development import Network, controller_network, grow_network, random_genome
+from ..development import Genome, Network, controller_network, random_genome
+from ..development.grow import DEFAULT_LIMITS, DevelopmentLimits, develop
 from ..development.random_graph import random_connections
 from ..envs.tasks import task_spec
 from ..evaluation.evaluator import Episodes, Points, evaluate
 from ..evo.executors import make_executor
+from .develop import limits_of
 from .errors import UsageError
 from .parts import PartWriter, read_manifest, read_parts
 from .schema import POOL_SCHEMA
@@ -103,14 +105,20 @@ def pool_row(
     }  # fmt: skip
 
 
-def genome_chunk(spec: PoolSpec, first: int, stop: int) -> list[dict[str, Any]]:
+def _grow(genome: Genome, task: str, limits: DevelopmentLimits | None) -> Network:
+    spec = task_spec(task)
+    return controller_network(develop(genome, limits), spec.obs_dim, spec.n_actions)
+
+
+def genome_chunk(
+    spec: PoolSpec, first: int, stop: int, limits: DevelopmentLimits = DEFAULT_LIMITS
+) -> list[dict[str, Any]]:
     """The valid networks among network ids [first, stop) (a worker's job)."""
-    task = task_spec(spec.task)
     rows = []
     for network_id in range(first, stop):
         seed = spec.start_seed + network_id
         genome = random_genome(seed, spec.size_x, spec.size_y, spec.growth_steps, spec.morphogens)
-        net = grow_network(genome, task.obs_dim, task.n_actions)
+        net = _grow(genome, spec.task, limits)
         if net.n_neurons < spec.min_neurons or net.n_edges < spec.min_edges:
             continue
         rows.append(
@@ -161,17 +169,16 @@ def control_chunk(
     return rows
 
 
-def import_chunk(task: str, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def import_chunk(
+    task: str, records: list[dict[str, Any]], limits: DevelopmentLimits = DEFAULT_LIMITS
+) -> list[dict[str, Any]]:
     """Pool rows for given genomes (e.g. the published pool files): each record's
     ``network_id`` (or its line index), ``seed`` and baseline seeds (``pool_eval_seeds``,
     ``seeds``, else seed .. seed + 19, else 42..61)."""
-    from ..development import Genome
-
-    spec = task_spec(task)
     rows = []
     for index, record in records:
         genome = Genome.from_dict(record)
-        net = grow_network(genome, spec.obs_dim, spec.n_actions)
+        net = _grow(genome, task, limits)
         seed = int(record.get("seed", -1))
         seeds = (
             record.get("pool_eval_seeds")
@@ -192,14 +199,12 @@ def import_chunk(task: str, records: list[dict[str, Any]]) -> list[dict[str, Any
 
 
 def network_of(row: dict[str, Any], task: str) -> Network:
-    """Rebuild a pool row's controller: develop its genome, or read its control edges."""
-    from ..development import Genome
+    """Rebuild a pool row's controller: develop its genome, or read its control edges.
 
+    No development limits here: the pool developed this genome under its own."""
     spec = task_spec(task)
     if row.get("genome"):
-        return grow_network(
-            Genome.from_dict(json.loads(row["genome"])), spec.obs_dim, spec.n_actions
-        )
+        return _grow(Genome.from_dict(json.loads(row["genome"])), task, None)
     edges = json.loads(row["edges"])
     ids = list(range(1, int(row["n_neurons"]) + 1))
     return Network.from_record({"neuron_ids": ids, "edges": edges}, spec.obs_dim, spec.n_actions)
@@ -232,7 +237,9 @@ def _call(job):
     return fn(*args)
 
 
-def _run_until_valid(writer: PartWriter, spec: PoolSpec, executor) -> int:
+def _run_until_valid(
+    writer: PartWriter, spec: PoolSpec, executor, limits: DevelopmentLimits
+) -> int:
     """Chunks of ``spec.chunk`` seeds in order until ``spec.n_valid`` networks are valid;
     the last part is cut at the n_valid-th. Parts already written count (resume)."""
     import pyarrow.parquet as pq
@@ -253,7 +260,7 @@ def _run_until_valid(writer: PartWriter, spec: PoolSpec, executor) -> int:
     ran = 0
     while valid < spec.n_valid:
         firsts = [(index + j) * spec.chunk for j in range(window)]
-        jobs = [(genome_chunk, (spec, first, first + spec.chunk)) for first in firsts]
+        jobs = [(genome_chunk, (spec, first, first + spec.chunk, limits)) for first in firsts]
         for rows in executor.map(_call, jobs):
             rows = rows[: spec.n_valid - valid]
             writer.write(index, rows)
@@ -268,13 +275,14 @@ def _run_until_valid(writer: PartWriter, spec: PoolSpec, executor) -> int:
 def pool_command(cfg: DictConfig) -> int:
     out = Path(cfg.out)
     executor = None
+    limits = limits_of(cfg)
     try:
         if cfg.n_valid is not None and (cfg.control.enabled or cfg.input):
             raise ValueError("n_valid= applies to sampled pools, not to input= or control")
         if cfg.control.enabled:
             writer, jobs = _control_jobs(cfg, out)
         elif cfg.input:
-            writer, jobs = _import_jobs(cfg, out)
+            writer, jobs = _import_jobs(cfg, out, limits)
         else:
             task = task_spec(cfg.task).name
             published = PUBLISHED.get(task, {"start_seed": 0, "size": 10})
@@ -299,10 +307,11 @@ def pool_command(cfg: DictConfig) -> int:
                 int(cfg.chunk),
                 n_valid,
             )
+            limits.check_shape(spec.size_x, spec.size_y, spec.growth_steps)
             writer = PartWriter(out, POOL_SCHEMA, spec.settings())
             jobs = (
                 [
-                    (genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds)))
+                    (genome_chunk, (spec, first, min(first + spec.chunk, spec.n_seeds), limits))
                     for first in range(0, spec.n_seeds, spec.chunk)
                 ]
                 if spec.n_valid is None
@@ -314,7 +323,7 @@ def pool_command(cfg: DictConfig) -> int:
         raise UsageError(str(exc)) from None
     try:
         if jobs is None:
-            _run_until_valid(writer, spec, executor)
+            _run_until_valid(writer, spec, executor, limits)
         else:
             _run_chunks(writer, jobs, executor, "pool")
     finally:
@@ -330,13 +339,13 @@ def pool_command(cfg: DictConfig) -> int:
     return 0
 
 
-def _import_jobs(cfg: DictConfig, out: Path):
+def _import_jobs(cfg: DictConfig, out: Path, limits: DevelopmentLimits):
     from .records import genome_of, read_records
 
     records = []
     for index, (line, record) in enumerate(read_records(cfg.input)):
         try:
-            genome_of(record)  # a bad line stops the import before any work
+            limits.check(genome_of(record))  # a bad line stops the import before any work
         except ValueError as exc:
             raise ValueError(f"{cfg.input} line {line}: {exc}") from None
         records.append((index, record))
@@ -348,7 +357,10 @@ def _import_jobs(cfg: DictConfig, out: Path):
         "lines": len(records),
     }
     size = max(1, int(cfg.chunk) // 10)
-    jobs = [(import_chunk, (task, records[i : i + size])) for i in range(0, len(records), size)]
+    jobs = [
+        (import_chunk, (task, records[i : i + size], limits))
+        for i in range(0, len(records), size)
+    ]
     return PartWriter(out, POOL_SCHEMA, settings), jobs
 
 
