@@ -245,15 +245,23 @@ def _as_array(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+def check_integer_gene(name: str, value: Any) -> int:
+    """One integer gene (``max_growth_steps``, ``size_x``, ``size_y``, ``num_morphogens``,
+    ``max_axon_length``) by the genome's rules, as an int; e.g. a campaign's initial grid."""
+    value = _as_int(name, value)
+    if value < 1:
+        raise GenomeError(f"genome field {name!r}: {value} must be a positive integer")
+    if name == "num_morphogens" and value < 3:
+        raise GenomeError(f"genome field 'num_morphogens': {value} must be >= 3")
+    return value
+
+
 def _validate(g: Genome) -> None:
     for name in SCALAR_INTS:
         value = getattr(g, name)
         if not isinstance(value, int | np.integer) or isinstance(value, bool):
             raise GenomeError(f"genome field {name!r}: {value!r} is not an integer")
-        if value < 1:
-            raise GenomeError(f"genome field {name!r}: {value} must be a positive integer")
-    if g.num_morphogens < 3:
-        raise GenomeError(f"genome field 'num_morphogens': {g.num_morphogens} must be >= 3")
+        check_integer_gene(name, value)
     for name in SCALAR_FLOATS:
         value = getattr(g, name)
         if not (0.0 <= value <= 1.0):  # also rejects NaN

@@ -88,11 +88,28 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
             cfg.task.rule,
         )
         fitness.episodes()  # unknown variant / rule / bad seeds fail here
+        # the initial genomes' integer genes, by the genome's own rules and the
+        # development limits every individual is grown under
+        from ..development.genome import check_integer_gene
+        from ..development.grow import DEFAULT_LIMITS
+
+        genes = {}
+        for key, gene in (
+            ("size_x", "size_x"),
+            ("size_y", "size_y"),
+            ("growth_steps", "max_growth_steps"),
+            ("morphogens", "num_morphogens"),
+        ):
+            try:
+                genes[gene] = check_integer_gene(gene, cfg.task[key])
+            except ValueError as exc:
+                raise ValueError(f"task.{key}: {exc}") from None
+        try:
+            DEFAULT_LIMITS.check_shape(genes["size_x"], genes["size_y"], genes["max_growth_steps"])
+        except ValueError as exc:
+            raise ValueError(f"task.size_x / size_y / growth_steps: {exc}") from None
         shape = GenomeShape(
-            int(cfg.task.size_x),
-            int(cfg.task.size_y),
-            int(cfg.task.growth_steps),
-            int(cfg.task.morphogens),
+            genes["size_x"], genes["size_y"], genes["max_growth_steps"], genes["num_morphogens"]
         )
         ga = GASettings(**OmegaConf.to_container(cfg.ga))
         ops = Operators(**OmegaConf.to_container(cfg.operators))
