@@ -4,5 +4,6 @@ roles: {}     # e.g. {static: static_22, nonstationary: [nonstationary_heavy_pol
               #       off_on: [off_on_heavy_pole], always: [nonstationary_heavy_pole]}
 pools: {}     # e.g. {developmental: outputs/pools/cartpole, random: outputs/pools/control}
 out: null     # default outputs/analysis/<sweep names>
+n_boot: 10000 # bootstrap resamples (Cohen's d CIs; the oracle CIs use 10,000 with seed 42 too)
 tracking_uri: sqlite:///mlflow.db
 mlflow_experiment: sweeps

@@ -25,6 +25,8 @@ rule: hebbian_decay
 chunk: 50                   # networks per Parquet part (the unit of resume)
 out: outputs/sweeps/${name}
 analyze: true               # analyse when done (morphoplast analyze)
+import: null                # a published sweep file or directory: import it instead of evaluating
+import_name: null           # the imported sweep's name (default: the file's stem)
 analysis_out: outputs/analysis/${name}
 tracking_uri: sqlite:///mlflow.db
 mlflow_experiment: sweeps

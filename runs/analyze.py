@@ -4,6 +4,8 @@
 them; ``roles`` names the sweeps the cross-sweep statistics combine (adaptation premium,
 OFF->ON retention, dose-response), ``pools`` the developmental and random pools of the
 competence comparison. Tables (CSV), ``report.md`` and figures go to ``out`` and to MLflow.
+A sweep imported from a published file (``morphoplast sweep import=FILE``) is analysed the
+same way; the statistics that need per-episode lists say they are unavailable.
 """
 
 from __future__ import annotations
@@ -14,12 +16,12 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from . import tracking
-from .analysis import analyze, load_sweep
+from .analysis import TASK_STATS, analyze, load_sweep
 from .errors import UsageError
 from .parts import read_manifest, read_parts
 
-# per task: (ceiling of the reward, lower bound of the top stratum)
-TASK_SCALE = {"cartpole": (500.0, 475.0), "acrobot": (0.0, -100.0)}
+# per task: (capture ceiling of the reward, lower bound of the top stratum), STATISTICS.md 5
+TASK_SCALE = {k: (v["ceiling"], v["top"]) for k, v in TASK_STATS.items()}
 
 
 def sweep_dir(name_or_path: str) -> Path:
@@ -42,22 +44,31 @@ def analyze_sweeps(
     task: str | None = None,
     roles: dict | None = None,
     pools: dict[str, Path] | None = None,
+    n_boot: int = 10_000,
 ) -> dict[str, float]:
     manifests = {name: read_manifest(d) for name, d in dirs.items()}
     tasks = {m["settings"]["task"] for m in manifests.values()}
     if len(tasks) != 1:
         raise UsageError(f"sweeps of different tasks cannot be analysed together: {tasks}")
     task = task or tasks.pop()
-    ceiling, top = TASK_SCALE.get(task, (500.0, 475.0))
-    frames = {name: load_sweep(d, raw=ceiling <= 0) for name, d in dirs.items()}
+    frames = {name: load_sweep(d, raw=task == "acrobot") for name, d in dirs.items()}
+    sources = {}
+    for name, m in manifests.items():
+        imported = m["settings"].get("imported")
+        if imported:
+            sources[name] = (
+                f"the published file(s) {', '.join(imported['files'])} "
+                f"({imported['format']}, sha256 {imported['sha256'][:12]}...)"
+            )
     pool_frames = {role: read_parts(p) for role, p in (pools or {}).items()}
     metrics = analyze(
         frames,
         out,
         pools=pool_frames or None,
         roles=roles or None,
-        ceiling=ceiling,
-        top_threshold=top,
+        task=task,
+        n_boot=n_boot,
+        sources=sources or None,
     )
     client = tracking.client_for(uri)
     exp_id = tracking.experiment_id(client, experiment)
@@ -100,7 +111,15 @@ def analyze_command(cfg: DictConfig) -> int:
                 )
     out = Path(cfg.out) if cfg.out else Path("outputs") / "analysis" / "+".join(sorted(dirs))
     try:
-        analyze_sweeps(dirs, out, cfg.tracking_uri, cfg.mlflow_experiment, roles=roles, pools=pools)
+        analyze_sweeps(
+            dirs,
+            out,
+            cfg.tracking_uri,
+            cfg.mlflow_experiment,
+            roles=roles,
+            pools=pools,
+            n_boot=int(cfg.get("n_boot", 10_000)),
+        )
     except (ValueError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
     return 0

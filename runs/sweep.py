@@ -6,6 +6,12 @@ sweep's seeds, plus the frozen baseline on the same seeds and physics. Rows stre
 Parquet dataset in parts of ``chunk`` networks (memory stays bounded whatever the pool
 size); a rerun after a kill resumes with no lost or duplicated rows. When done the
 sweep is analysed (``morphoplast analyze``) and logged to MLflow.
+
+``morphoplast sweep import=FILE`` evaluates nothing: it reads a published sweep file (the
+authors' non-stationary / static parquet or random-RNN JSON Lines layout, see
+:mod:`runs.analysis.importing`) into a sweep dataset of per-row means, named
+``import_name`` (default: the file's stem) under ``outputs/sweeps/`` unless ``out=`` is
+given, and analyses it like any sweep.
 """
 
 from __future__ import annotations
@@ -162,7 +168,50 @@ def sweep_spec(cfg: DictConfig) -> SweepSpec:
     )
 
 
+def import_command(cfg: DictConfig) -> int:
+    """``morphoplast sweep import=FILE``: a published sweep file as a sweep dataset."""
+    from .analysis.importing import import_sweep
+
+    source = Path(str(cfg["import"]))
+    name = str(cfg.get("import_name") or source.name.split(".")[0])
+    # the study's default paths (outputs/.../<study name>) follow the imported name
+    out = Path(cfg.out)
+    if str(cfg.out) == f"outputs/sweeps/{cfg.name}":
+        out = Path("outputs") / "sweeps" / name
+    analysis_out = Path(cfg.analysis_out)
+    if str(cfg.analysis_out) == f"outputs/analysis/{cfg.name}":
+        analysis_out = Path("outputs") / "analysis" / name
+    variant = None if cfg.variant in (None, "none") else str(cfg.variant)
+    try:
+        settings = import_sweep(
+            source,
+            out,
+            name,
+            task=cfg.task,
+            seeds=[int(s) for s in cfg.seeds],
+            variant=variant,
+            protocol=str(cfg.protocol) if cfg.protocol else None,
+        )
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        raise UsageError(str(exc)) from None
+    manifest = read_manifest(out)
+    print(
+        f"sweep {name}: imported {manifest.get('rows', 0):,} rows of "
+        f"{manifest.get('networks', 0):,} networks from {source} "
+        f"({settings['imported']['format']}, per-row means) into {out}"
+    )
+    if cfg.analyze:
+        from .analyze import analyze_sweeps
+
+        analyze_sweeps(
+            {name: out}, analysis_out, cfg.tracking_uri, cfg.mlflow_experiment, task=cfg.task
+        )
+    return 0
+
+
 def sweep_command(cfg: DictConfig) -> int:
+    if cfg.get("import"):
+        return import_command(cfg)
     try:
         spec = sweep_spec(cfg)
         pool_dir = Path(cfg.pool)

@@ -52,6 +52,9 @@ def rows_for(
             "protocol": protocol,
             "source": "morphonas",
         }
+        if switch is not None:  # phase 1 earns 100 frozen and plastic: the gain is phase 2's
+            row["baseline_phase1_rewards"] = row["phase1_rewards"] = [100.0] * len(g)
+            row["phase2_rewards"] = list(base + g - 100.0)
         if lengths is not None:
             row["lengths"], row["baseline_lengths"] = lengths
         if dw is not None:
@@ -110,8 +113,13 @@ def test_network_oracle_points(sweep):
     assert n.loc[1, ["oracle_eta", "oracle_decay"]].tolist() == [-0.01, 0.01]
     assert n.loc[2, ["oracle_eta", "oracle_decay"]].tolist() == [0.01, 0.0]
     assert n.loc[2, "oracle_reward"] == 440
-    # all six points tie at 0: the first in grid order
-    assert n.loc[4, ["oracle_eta", "oracle_decay", "oracle_gain"]].tolist() == [-0.01, 0, 0]
+    # all six points tie at 0: the first row in file order (the frame is reversed), and
+    # the oracle sign is 0 (an eta = 0 point attains the maximum: T18)
+    assert n.loc[4, ["oracle_eta", "oracle_decay", "oracle_gain"]].tolist() == [0.01, 0.01, 0]
+    assert n.loc[4, "oracle_sign"] == 0 and n.loc[4, "oracle_sign_file"] == 1
+    assert n.loc[1, "oracle_sign"] == -1 and n.loc[2, "oracle_sign"] == 1
+    # the eta != 0 oracle
+    assert n.loc[1, ["plastic_oracle_gain", "plastic_oracle_baseline"]].tolist() == [20, 300]
     # odd-episode choice: network 1 picks (-0.01, 0) (odd gain 20) and scores 0 on even
     assert n.loc[1, ["cv_eta", "cv_decay", "cv_gain"]].tolist() == [-0.01, 0.0, 0.0]
     assert n.loc[2, ["cv_eta", "cv_gain"]].tolist() == [0.01, 30.0]
@@ -132,21 +140,22 @@ def test_oracle_fixed_regret(sweep):
     assert h.best_fixed_gain == pytest.approx(40 / 3)
     assert bool(h.best_fixed_plastic)
     assert h.regret == pytest.approx(1 - (40 / 3) / 25)
-    p = one(t, stratum="perfect")  # every gain zero: the regret edge rule
-    assert p.oracle_gain == 0 and p.frac_improved == 0 and p.regret == 1.0
-    assert math.isnan(p.cohens_d) and math.isnan(p.eps2_eta) and math.isnan(p.eps2_decay)
-    assert p.harm_rate == 0 and math.isnan(p.harm_mean_normalised)
-    assert math.isnan(p.capture)  # no headroom at 500
+    p = one(t, stratum="perfect")  # every gain zero: regret "---", d = 0 (pooled SD 0)
+    assert p.oracle_gain == 0 and p.frac_improved == 0 and math.isnan(p.regret)
+    assert p.cohens_d == 0 and math.isnan(p.eps2_eta) and math.isnan(p.eps2_decay)
+    assert p.harm_rate == 0 and p.normalised_harm == 0
+    assert p.capture == 0  # no gain (and no headroom at 500) counts as 0
     low = one(t, stratum="low_mid")
     assert low.n_networks == 1 and low.oracle_gain == 7 and low.regret == 0.0
 
 
 def test_regret_edge_cases():
     assert A.regret(5.0, 10.0) == 0.5
-    assert A.regret(0.0, 0.0) == 1.0
-    assert A.regret(-1.0, -2.0) == 1.0
+    assert math.isnan(A.regret(0.0, 0.0))  # the paper's "---"
+    assert math.isnan(A.regret(-1.0, -2.0))
     assert math.isnan(A.regret(np.nan, 3.0))
-    assert A.regret(np.array([2.0, 0.0]), np.array([4.0, -1.0])).tolist() == [0.5, 1.0]
+    r = A.regret(np.array([2.0, 0.0]), np.array([4.0, -1.0]))
+    assert r[0] == 0.5 and math.isnan(r[1])
 
 
 def test_split_half(sweep):
@@ -158,18 +167,26 @@ def test_split_half(sweep):
     assert s.cv_regret == pytest.approx(1 - (20 / 3) / 15)
     assert s.advantage == pytest.approx(25 - 40 / 3)
     assert s.cv_advantage_share == pytest.approx((15 - 20 / 3) / (25 - 40 / 3))
-    p = one(A.split_half(sweep), stratum="perfect")
-    assert math.isnan(p.cv_advantage_share) and p.cv_regret == 1.0
+    # advantage kept: even-half gains at the odd-half choices over the even-half maxima
+    assert s.cv_n_networks == 3 and bool(s.cv_available)
+    assert s.cv_transfer == pytest.approx((0 + 30 + 15) / (40 + 30 + 15))
+    assert s.cv_noise == pytest.approx(1 - s.cv_transfer)
+    p = one(A.split_half(sweep), stratum="perfect")  # no network with O > 0
+    assert math.isnan(p.cv_advantage_share) and math.isnan(p.cv_regret)
+    assert p.cv_n_networks == 0 and math.isnan(p.cv_transfer)
 
 
 def test_harm(sweep):
     h = one(A.harm(sweep, scale=500.0), stratum="high_mid")
     assert h.n_plastic_pairs == 12
-    assert h.harm_rate == pytest.approx(5 / 12)
-    assert h.harm_mean_gain == pytest.approx(-15.0)
-    assert h.harm_mean_normalised == pytest.approx(-0.03)
+    # gains -5, -30, -10, -10, -20 are negative; -5 is not below -5 (delta fitness -0.01)
+    assert h.harm_rate == pytest.approx(4 / 12)
+    assert h.severe_harm_rate == pytest.approx(1 / 12)  # only -30 < -25
+    assert (h.worst_eta, h.worst_decay) == (0.01, 0.01)
+    assert h.worst_gain == pytest.approx(-40 / 3)
+    assert h.normalised_harm == pytest.approx(-40 / 3 / 500)
     low = one(A.harm(sweep), stratum="low_mid")
-    assert low.harm_rate == 0.25 and low.harm_mean_gain == -2
+    assert low.harm_rate == 0 and low.worst_gain == -2 and low.worst_eta == 0.01
 
 
 def test_point_gains(sweep):
@@ -191,12 +208,15 @@ def test_cohens_d(sweep):
     assert h.cohens_d == pytest.approx((anti.mean() - hebb.mean()) / np.sqrt(pooled))
     assert h.cohens_d > 0  # anti-Hebbian better by construction
     assert h.n_anti == 6 and h.n_hebb == 6
-    assert h.mw_p == pytest.approx(stats.mannwhitneyu(anti, hebb).pvalue)
+    assert h.welch_p == pytest.approx(stats.ttest_ind(anti, hebb, equal_var=False).pvalue)
+    assert h.mw_p == pytest.approx(stats.mannwhitneyu(anti, hebb).pvalue)  # extra column
     assert h.d_ci_low <= h.cohens_d <= h.d_ci_high and h.d_ci_low < h.d_ci_high
+    assert h.d_ci_low_networks < h.d_ci_high_networks
     again = one(A.cohens_d(sweep, n_boot=200, seed=3), stratum="high_mid")
     assert (again.d_ci_low, again.d_ci_high) == (h.d_ci_low, h.d_ci_high)
-    low = one(d, stratum="low_mid")  # one network: d, but no bootstrap CI
-    assert low.cohens_d > 0 and math.isnan(low.d_ci_low) and math.isnan(low.d_ci_high)
+    low = one(d, stratum="low_mid")  # one network: rows resample, networks cannot
+    assert low.cohens_d > 0 and low.d_ci_low < low.d_ci_high
+    assert math.isnan(low.d_ci_low_networks) and math.isnan(low.d_ci_high_networks)
 
 
 def test_cohens_d_sign_and_identical_networks():
@@ -210,12 +230,14 @@ def test_cohens_d_sign_and_identical_networks():
             [[-8, -6, -8, -6], [-4] * 4, [0] * 4, [0] * 4, [3] * 4, [5, 1, 5, 1]],
         )
     h = one(A.cohens_d(frame(rows), n_boot=100), stratum="near_perfect")
+    h_ci = (h.d_ci_low_networks, h.d_ci_high_networks)  # the cluster bootstrap
     anti = np.concatenate([[-7.0, -4.0]] * 4)
     hebb = np.concatenate([[3.0, 3.0]] * 4)
     pooled = (7 * anti.var(ddof=1) + 7 * hebb.var(ddof=1)) / 14
     assert h.cohens_d == pytest.approx((anti.mean() - hebb.mean()) / np.sqrt(pooled))
     assert h.cohens_d < 0
-    assert h.d_ci_low == pytest.approx(h.cohens_d) and h.d_ci_high == pytest.approx(h.cohens_d)
+    assert h_ci == pytest.approx((h.cohens_d, h.cohens_d))
+    assert h.d_ci_low < h.cohens_d < h.d_ci_high  # rows resampled independently
 
 
 def test_kruskal_eta_beats_decay():
@@ -241,15 +263,16 @@ def test_kruskal_eta_beats_decay():
 def test_capture_and_transitions(sweep):
     c = one(A.capture(sweep, ceiling=500.0), stratum="high_mid")
     assert c.mean_headroom == pytest.approx((200 + 100 + 80) / 3)
-    assert c.capture == pytest.approx(25 / ((200 + 100 + 80) / 3))
-    t = one(A.transitions(sweep, top_threshold=430.0), stratum="high_mid")
-    assert t.transition_rate == pytest.approx(2 / 3)  # 320, 440, 435
-    assert t.frac_baseline_top == 0.0
-    assert one(A.transitions(sweep, 475.0), stratum="high_mid").transition_rate == 0.0
-    # Acrobot-style ceiling 0: headroom = -baseline
+    # each network's gain over its own headroom: 20/200, 40/100, 15/80
+    assert c.capture == pytest.approx((20 / 200 + 40 / 100 + 15 / 80) / 3)
+    t = A.transitions(sweep).set_index(["kind", "from_stratum", "to_stratum"])["count"]
+    # eta != 0 oracles; From = the row's own baseline (network 1 at 300 is low_mid)
+    assert t["oracle", "low_mid", "low_mid"] == 2 and t["oracle", "high_mid", "high_mid"] == 2
+    assert t["oracle", "perfect", "perfect"] == 1 and t["oracle"].sum() == 5
+    # Acrobot: ceiling -75, floor -500
     acro = frame(rows_for(9, "high_mid", -250.0, [[0] * 2, [50] * 2], grid=GRID[2:4]))
-    c0 = one(A.capture(acro, ceiling=0.0), stratum="high_mid")
-    assert c0.capture == pytest.approx(50 / 250)
+    c0 = one(A.capture(acro, ceiling=-75.0, floor=-500.0), stratum="high_mid")
+    assert c0.capture == pytest.approx(50 / 175)
 
 
 def test_missing_strata_and_eta_distribution(sweep):
@@ -259,8 +282,9 @@ def test_missing_strata_and_eta_distribution(sweep):
     assert h.loc[-0.01, "n_networks"] == 2 and h.loc[0.01, "fraction"] == pytest.approx(1 / 3)
     p = d[d.stratum.astype(str) == "perfect"].iloc[0]
     assert p.n_improved == 0 and math.isnan(p.fraction_improved)
-    s = one(A.oracle_summary(sweep), stratum="perfect")
-    assert s.frac_oracle_eta_neg == 1.0 and math.isnan(s.frac_oracle_eta_neg_improved)
+    s = one(A.oracle_summary(sweep), stratum="perfect")  # no gain anywhere: eta = 0 (T18)
+    assert s.frac_oracle_eta_neg == 0.0 and s.frac_oracle_eta_zero == 1.0
+    assert s.n_oracle_eta_neg_improved == 0 and s.n_oracle_eta_pos_file == 1
 
 
 # ----------------------------------------------------------------------------- across sweeps
@@ -306,14 +330,19 @@ def ns_frame(oracle_gains, variant="heavy_pole", switch=200, protocol="always", 
 
 def test_adaptation_premium_and_weight_change():
     static = frame(base_rows())  # oracle gains 20, 40, 15
-    ns = ns_frame({1: 30, 2: 40, 3: 20})
-    per_net, prem = A.adaptation_premium(ns, static)
+    per_net, prem = A.adaptation_premium(ns_frame({1: 30, 2: 40, 3: 20}, extra_point=False), static)
     assert per_net.set_index("network_id")["premium"].to_dict() == {1: 10, 2: 0, 3: 5}
     r = one(prem, stratum="high_mid")
-    assert r.condition == "heavy_pole_s200" and r.n_networks == 3
-    assert r.premium == pytest.approx(5.0) and r.premium_median == 5.0
-    assert r.frac_positive == pytest.approx(2 / 3)
-    assert r.wilcoxon_p == pytest.approx(stats.wilcoxon([10.0, 0.0, 5.0]).pvalue)
+    assert r.condition == "heavy_pole_s200" and r.n_matched == 3
+    assert r.premium_mean == pytest.approx(5.0) and r.premium_median == 5.0
+    assert r.premium_std == pytest.approx(np.std([10.0, 0.0, 5.0]))  # population SD
+    assert r.frac_premium_positive == pytest.approx(2 / 3)
+    assert r.ttest_p == pytest.approx(stats.ttest_rel([30, 40, 20], [20, 40, 15]).pvalue)
+    assert math.isnan(r.wilcoxon_p)  # fewer than 10 networks
+    # every non-stationary point counts, also one the static sweep lacks
+    ns = ns_frame({1: 30, 2: 40, 3: 20})
+    per_net, _ = A.adaptation_premium(ns, static)
+    assert per_net.set_index("network_id")["premium"].to_dict() == {1: 979, 2: 959, 3: 984}
     w = one(A.weight_change_ratio(ns), stratum="high_mid")
     assert w.dw_ratio == pytest.approx(2.0)  # the episode ending at 150 is left out
     assert w.mean_dw_phase1 == 1.0 and w.n_episodes == 3 * 5 * 2
@@ -324,7 +353,7 @@ def test_adaptation_premium_and_weight_change():
     assert nets.empty and none.empty
     _, same = A.adaptation_premium(static, static)
     s = one(same, stratum="high_mid")
-    assert s.premium == 0 and math.isnan(s.wilcoxon_p)
+    assert s.premium_mean == 0 and math.isnan(s.wilcoxon_p) and math.isnan(s.ttest_p)
 
 
 def test_off_on_retention():
@@ -335,9 +364,9 @@ def test_off_on_retention():
     assert len(r) == 1
     r = r.iloc[0]
     assert (r.variant, r.switch_step, str(r.stratum)) == ("heavy_pole", 200, "high_mid")
-    assert r.off_on_gain == pytest.approx(15) and r.always_gain == pytest.approx(30)
+    assert r.off_on_oracle == pytest.approx(15) and r.always_oracle == pytest.approx(30)
     assert r.retention == pytest.approx(0.5)
-    assert r.frac_improved_off_on == pytest.approx(2 / 3) and r.frac_improved_always == 1.0
+    assert r.frac_off_on_positive == pytest.approx(2 / 3) and r.frac_always_positive == 1.0
 
 
 def dose_frame():
@@ -362,10 +391,12 @@ def test_dose_response_monotone():
     g = gains[gains.stratum.astype(str) == "high_mid"]
     assert g.switch_step.tolist() == [100, 200, 300]
     assert g.oracle_gain.tolist() == pytest.approx([2.0, 4.0, 8.0])
-    h = one(rho, stratum="high_mid")
-    assert h.rho == pytest.approx(1.0) and h.n_switch_steps == 3
-    assert h.rho_networks > 0.5
-    assert one(rho, stratum="perfect").rho == pytest.approx(-1.0)
+    assert g.duration.tolist() == [400, 300, 200]
+    h = one(rho, stratum="high_mid")  # against the post-switch duration, not the switch
+    assert h.rho == pytest.approx(-1.0) and h.n_switch_steps == 3
+    assert h.p_exact == pytest.approx(1 / 6)  # one of 3! orderings
+    assert h.rho_networks < -0.5
+    assert one(rho, stratum="perfect").rho == pytest.approx(1.0)
 
 
 def test_competence_rates():
@@ -452,7 +483,7 @@ def test_figures(sweep, tmp_path):
 
 def test_analyze_driver(sweep, tmp_path):
     static = frame(base_rows())
-    ns = ns_frame({1: 30, 2: 40, 3: 20})
+    ns = ns_frame({1: 30, 2: 40, 3: 20}, extra_point=False)
     off_on = ns_frame({1: 15, 2: 30, 3: 0}, protocol="off_on", extra_point=False)
     pool = pa.Table.from_pydict(
         {f.name: [None] * 10 for f in POOL_SCHEMA}, schema=POOL_SCHEMA
@@ -474,21 +505,21 @@ def test_analyze_driver(sweep, tmp_path):
     )
     assert m["primary.high_mid.oracle_gain"] == pytest.approx(25.0)
     assert m["primary.high_mid.regret"] == pytest.approx(1 - (40 / 3) / 25)
-    assert m["primary.perfect.regret"] == 1.0
-    assert "primary.perfect.cohens_d" not in m  # NaN left out
-    assert m["premium.heavy_pole_s200.high_mid.premium"] == pytest.approx(5.0)
+    assert "primary.perfect.regret" not in m  # "---" (NaN) left out
+    assert m["primary.perfect.cohens_d"] == 0.0
+    assert m["premium.heavy_pole_s200.high_mid.premium_mean"] == pytest.approx(5.0)
     assert m["dw_ratio.ns.heavy_pole_s200.high_mid"] == pytest.approx(2.0)
     assert m["retention.heavy_pole_s200.high_mid.retention"] == pytest.approx(0.5)
     assert m["competence.developmental"] == pytest.approx(0.4)
     assert m["competence.random"] == pytest.approx(0.0)
     assert "competence.ratio" not in m  # 0.4 / 0: infinite, left out
-    assert m["dose.dose.heavy_pole.high_mid.rho"] == pytest.approx(1.0)  # auto-detected
-    assert m["dose.dose.heavy_pole.perfect.rho"] == pytest.approx(-1.0)
+    assert m["dose.dose.heavy_pole.high_mid.rho"] == pytest.approx(-1.0)  # auto-detected
+    assert m["dose.dose.heavy_pole.perfect.rho"] == pytest.approx(1.0)
     assert m["dose.heavy_pole_s100.high_mid.oracle_gain"] == pytest.approx(2.0)
     assert all(math.isfinite(v) for v in m.values())
     strata = pd.read_csv(tmp_path / "tables" / "strata.csv")
     row = strata[(strata.sweep == "primary") & (strata.stratum == "high_mid")].iloc[0]
-    assert row.oracle_gain == pytest.approx(25.0) and row.harm_rate == pytest.approx(5 / 12)
+    assert row.oracle_gain == pytest.approx(25.0) and row.harm_rate == pytest.approx(4 / 12)
     for name in (
         "points",
         "oracle_eta",
@@ -500,6 +531,9 @@ def test_analyze_driver(sweep, tmp_path):
         "competence",
         "dose_response",
         "dose_response_spearman",
+        "transitions",
+        "disruption",
+        "phase2_helped",
     ):
         assert (tmp_path / "tables" / f"{name}.csv").stat().st_size > 50, name
     report = (tmp_path / "report.md").read_text()

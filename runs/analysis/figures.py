@@ -98,9 +98,10 @@ def heatmap_figure(
 
 
 def cohens_d_figure(table: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
-    """Horizontal bars of Cohen's d (anti-Hebbian - Hebbian) per stratum with bootstrap CI
-    whiskers and Mann-Whitney stars. ``table``: rows with ``stratum``, ``cohens_d``,
-    ``d_ci_low``, ``d_ci_high`` and (optional) ``mw_p``, one condition."""
+    """Horizontal bars of Cohen's d (anti-Hebbian - Hebbian, over rows) per stratum with
+    the row-bootstrap CI whiskers and Welch t-test stars. ``table``: rows with
+    ``stratum``, ``cohens_d``, ``d_ci_low``, ``d_ci_high`` and (optional) ``welch_p``, one
+    condition."""
     strata = _present(table["stratum"])
     t = table.assign(stratum=table["stratum"].astype(str)).set_index("stratum").loc[strata]
     d = t["cohens_d"].to_numpy(np.float64)
@@ -114,7 +115,7 @@ def cohens_d_figure(table: pd.DataFrame, path: str | Path, title: str | None = N
     ax.errorbar(
         np.nan_to_num(d), y, xerr=np.nan_to_num(np.abs(err)), fmt="none", ecolor="black", capsize=3
     )
-    ps = t["mw_p"].to_numpy(np.float64) if "mw_p" in t else np.full(len(strata), np.nan)
+    ps = t["welch_p"].to_numpy(np.float64) if "welch_p" in t else np.full(len(strata), np.nan)
     for yi, v, lo_i, hi_i, p in zip(y, d, lo, hi, ps, strict=True):
         if not np.isfinite(v):
             ax.text(0, yi, " n/a", va="center", fontsize=8)
@@ -131,7 +132,7 @@ def cohens_d_figure(table: pd.DataFrame, path: str | Path, title: str | None = N
         )
     ax.axvline(0, color="black", lw=0.8)
     ax.set_yticks(y, [_label(s) for s in strata])
-    ax.set_xlabel("Cohen's d (positive = anti-Hebbian better)")
+    ax.set_xlabel("Cohen's d over rows (positive = anti-Hebbian better)")
     ax.set_title(title or "Anti-Hebbian vs Hebbian")
     return _save(fig, path)
 
@@ -140,8 +141,8 @@ def adaptation_premium_figure(
     table: pd.DataFrame, path: str | Path, group: str = "condition", title: str | None = None
 ) -> Path:
     """Grouped bars of the mean adaptation premium by stratum, one bar per ``group``
-    value (variant / condition), with Wilcoxon stars. ``table``: the per-stratum frame of
-    :func:`analysis.adaptation_premium`."""
+    value (variant / condition), with Wilcoxon stars (the published stars). ``table``: the
+    per-stratum frame of :func:`analysis.adaptation_premium`."""
     strata = _present(table["stratum"])
     groups = list(dict.fromkeys(table[group].astype(str)))
     x = np.arange(len(strata))
@@ -150,7 +151,7 @@ def adaptation_premium_figure(
     for k, g in enumerate(groups):
         t = table[table[group].astype(str) == g]
         t = t.assign(stratum=t["stratum"].astype(str)).set_index("stratum").reindex(strata)
-        v = t["premium"].to_numpy(np.float64)
+        v = t["premium_mean"].to_numpy(np.float64)
         xs = x - 0.4 + width * (k + 0.5)
         ax.bar(xs, np.nan_to_num(v), width, label=g)
         for xi, vi, p in zip(xs, v, t["wilcoxon_p"].to_numpy(np.float64), strict=True):
@@ -166,7 +167,9 @@ def adaptation_premium_figure(
     ax.axhline(0, color="black", lw=0.8)
     ax.set_xticks(x, [_label(s) for s in strata])
     ax.set_ylabel("adaptation premium (reward)")
-    ax.set_title(title or "Adaptation premium\n(non-stationary - static oracle Δr)")
+    ax.set_title(
+        title or "Adaptation premium\n(non-stationary oracle - full static-grid oracle Δr)"
+    )
     ax.legend(fontsize=8)
     ax.margins(y=0.2)
     return _save(fig, path)
@@ -253,20 +256,78 @@ def oracle_eta_figure(
 
 
 def dose_response_figure(gains: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
-    """Mean oracle gain against the switch step, one line per (variant, protocol, stratum).
-    ``gains``: the first frame of :func:`analysis.dose_response`."""
+    """Mean per-network max phase-2 gain against the post-switch duration, one line per
+    (variant, protocol, stratum). ``gains``: the first frame of
+    :func:`analysis.dose_response`."""
     fig, ax = plt.subplots(figsize=(6, 4))
     fams = gains[["variant", "protocol"]].drop_duplicates().itertuples(index=False)
     for variant, protocol in fams:
         g = gains[(gains["variant"] == variant) & (gains["protocol"] == protocol)]
         for s in _present(g["stratum"]):
-            c = g[g["stratum"].astype(str) == s].sort_values("switch_step")
+            c = g[g["stratum"].astype(str) == s].sort_values("duration")
             ax.plot(
-                c["switch_step"], c["oracle_gain"], "o-", label=f"{variant} {protocol} {_label(s)}"
+                c["duration"], c["oracle_gain"], "o-", label=f"{variant} {protocol} {_label(s)}"
             )
     ax.axhline(0, color="black", lw=0.8)
-    ax.set_xlabel("switch step")
-    ax.set_ylabel("mean oracle Δr")
+    ax.set_xlabel("post-switch duration (steps)")
+    ax.set_ylabel("mean max phase-2 Δr (η ≠ 0)")
     ax.set_title(title or "Dose-response")
     ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def phase2_figure(points: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
+    """Mean phase-2 Δr against η, one panel per stratum, one line per λ (the published
+    F1 curves). ``points``: :func:`analysis.point_gains` rows of one non-stationary
+    condition."""
+    strata = _present(points["stratum"])
+    fig, axes = plt.subplots(1, max(1, len(strata)), figsize=(3.6 * max(1, len(strata)), 3.6))
+    axes = np.atleast_1d(axes)
+    for ax, s in zip(axes, strata, strict=False):
+        d = points[points["stratum"].astype(str) == s]
+        for decay, g in d.groupby("decay"):
+            g = g.sort_values("eta")
+            ax.plot(g["eta"], g["mean_gain_phase2"], "o-", ms=4, label=f"λ = {_level(decay)}")
+        ax.axhline(0, color="black", lw=0.6, ls="--")
+        ax.axvline(0, color="grey", lw=0.4)
+        ax.set_xlabel("η")
+        ax.set_title(_label(s))
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("mean phase-2 Δr")
+    fig.suptitle(title or "Phase-2 Δr after the switch")
+    return _save(fig, path)
+
+
+def transitions_figure(table: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
+    """The stratum transition matrices (fractions of the From row) side by side, one per
+    kind (oracle, best fixed). ``table``: :func:`analysis.transitions` rows of one
+    condition."""
+    kinds = list(dict.fromkeys(table["kind"]))
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.6 * len(kinds), 4.2))
+    axes = np.atleast_1d(axes)
+    for ax, kind in zip(axes, kinds, strict=True):
+        t = table[table["kind"] == kind]
+        m = t.pivot(index="from_stratum", columns="to_stratum", values="fraction")
+        c = t.pivot(index="from_stratum", columns="to_stratum", values="count")
+        m, c = m.reindex(index=STRATA, columns=STRATA), c.reindex(index=STRATA, columns=STRATA)
+        ax.imshow(m.to_numpy(np.float64), cmap="Blues", vmin=0, vmax=1)
+        for i in range(len(STRATA)):
+            for j in range(len(STRATA)):
+                f, n = m.iloc[i, j], c.iloc[i, j]
+                if n:
+                    ax.text(
+                        j,
+                        i,
+                        f"{f:.2f}\n({int(n)})",
+                        ha="center",
+                        va="center",
+                        fontsize=7,
+                        color="white" if f > 0.6 else "black",
+                    )
+        ax.set_xticks(range(len(STRATA)), [_label(s) for s in STRATA], rotation=45, fontsize=8)
+        ax.set_yticks(range(len(STRATA)), [_label(s) for s in STRATA], fontsize=8)
+        ax.set_xlabel("To (baseline + Δr)")
+        ax.set_ylabel("From (baseline, sweep seeds)")
+        ax.set_title(kind.replace("_", " "))
+    fig.suptitle(title or "Stratum transitions (η ≠ 0)")
     return _save(fig, path)

@@ -36,10 +36,19 @@ PREPARED = (
     "dw1_sum",
     "dw2_sum",
     "n_phase2",
+    "baseline_phase1",
+    "baseline_phase2",
+    "gain_phase1",
+    "gain_phase2",
+    "dw_phase1",
+    "dw_phase2",
+    "per_episode",
 )
 GROUP = ["condition", "stratum"]  # one per-stratum table row per group
 UNIT = ["condition", "network_id"]  # one network
 _REQUIRED = ("network_id", "stratum", "eta", "decay", "rewards", "baseline_rewards")
+# an imported published sweep (runs.analysis.importing.MEANS_SCHEMA): per-row means only
+_REQUIRED_MEANS = ("network_id", "stratum", "eta", "decay", "reward", "baseline", "gain")
 
 
 # --------------------------------------------------------------------------- preparing
@@ -152,63 +161,97 @@ def is_prepared(frame: pd.DataFrame) -> bool:
     return all(c in frame.columns for c in PREPARED)
 
 
+def _scalar_column(src: _Source, name: str) -> np.ndarray:
+    if name not in src:
+        return np.full(src.n, np.nan)
+    return pd.to_numeric(pd.Series(src.scalars(name)), errors="coerce").to_numpy(np.float64)
+
+
 def prepare(sweep: pd.DataFrame | pa.Table, chunk_rows: int = 200_000) -> pd.DataFrame:
     """Reduce a sweep frame (or a pyarrow Table of the same layout, the lean path: see
     :func:`load_sweep`) to one row of scalars per input row; a prepared frame is returned
     as is.
 
-    Columns: ``row`` (position in ``sweep``), ``network_id``, ``source``, ``stratum``
-    (ordered categorical), ``condition`` (see the package doc), ``variant`` (``"none"`` when
-    null), ``switch_step`` (float, NaN when null), ``protocol`` (``"always"`` when null),
-    ``eta``, ``decay``, ``n_episodes``, ``reward`` = mean(rewards), ``baseline`` =
-    mean(baseline_rewards), ``gain`` = reward - baseline, ``gain_odd`` / ``gain_even`` (the
-    gain on the odd-numbered episodes, indices 0, 2, ..., and on the even-numbered ones,
-    indices 1, 3, ...), ``dw1_sum`` / ``dw2_sum`` / ``n_phase2`` (sums of phase-1 / phase-2
-    ``mean_abs_dw`` over, and the number of, the episodes that reached phase 2, i.e.
-    length >= switch step; 0 when the columns or the switch step are absent). Rows with a
-    non-finite gain are dropped. The lists are converted ``chunk_rows`` rows at a time.
+    Columns: ``row`` (position in ``sweep``: the file order, which breaks every per-network
+    tie), ``network_id``, ``source``, ``stratum`` (ordered categorical), ``condition`` (see
+    the package doc), ``variant`` (``"none"`` when null), ``switch_step`` (float, NaN when
+    null), ``protocol`` (``"always"`` when null), ``eta``, ``decay``, ``n_episodes``,
+    ``reward`` = mean(rewards), ``baseline`` = mean(baseline_rewards), ``gain`` = reward -
+    baseline, ``gain_odd`` / ``gain_even`` (the gain on the odd-numbered episodes, indices
+    0, 2, ..., and on the even-numbered ones, indices 1, 3, ...), ``dw1_sum`` / ``dw2_sum``
+    / ``n_phase2`` (sums of phase-1 / phase-2 ``mean_abs_dw`` over, and the number of, the
+    episodes that reached phase 2, i.e. length >= switch step; 0 when the columns or the
+    switch step are absent), the phase means ``baseline_phase1`` / ``baseline_phase2``
+    (frozen network), ``gain_phase1`` / ``gain_phase2`` (plastic - frozen reward earned
+    before / from the switch step) and ``dw_phase1`` / ``dw_phase2`` (mean over episodes of
+    the per-step mean |dw| in the phase; NaN where not recorded), and ``per_episode``
+    (False for an imported published sweep, which holds per-row means only: then
+    ``gain_odd`` / ``gain_even`` are NaN and the split-half statistics are unavailable).
+    Rows with a non-finite gain are dropped. The lists are converted ``chunk_rows`` rows at
+    a time.
     """
     if isinstance(sweep, pd.DataFrame) and is_prepared(sweep):
         return sweep
     src = _Source(sweep)
-    missing = [c for c in _REQUIRED if c not in src]
+    means = "rewards" not in src and all(c in src for c in _REQUIRED_MEANS)
+    required = _REQUIRED_MEANS if means else _REQUIRED
+    missing = [c for c in required if c not in src]
     if missing:
         raise ValueError(f"sweep frame lacks column(s) {missing}")
     n = src.n
-    reward, baseline, g_odd, g_even = (np.full(n, np.nan) for _ in range(4))
-    n_ep = np.zeros(n, dtype=np.int64)
+    switch = _scalar_column(src, "switch_step")
     dw1, dw2, n2 = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
-    switch = (
-        pd.to_numeric(pd.Series(src.scalars("switch_step")), errors="coerce").to_numpy(np.float64)
-        if "switch_step" in src
-        else np.full(n, np.nan)
-    )
-    has_dw = (
-        all(c in src for c in ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw"))
-        and np.isfinite(switch).any()
-    )
-    for start in range(0, n, chunk_rows):
-        sl = slice(start, min(n, start + chunk_rows))
-        r = src.lists("rewards", sl)
-        b = src.lists("baseline_rewards", sl)
-        if r.shape != b.shape:
-            raise ValueError(
-                f"rewards {r.shape} and baseline_rewards {b.shape} differ: "
-                "the baseline must be on the same seeds"
-            )
-        n_ep[sl] = r.shape[1]
-        reward[sl], baseline[sl] = _mean(r), _mean(b)
-        g_odd[sl] = _mean(r[:, 0::2]) - _mean(b[:, 0::2])
-        g_even[sl] = _mean(r[:, 1::2]) - _mean(b[:, 1::2])
-        if has_dw and np.isfinite(switch[sl]).any():
-            lengths = src.lists("lengths", sl)
-            p1 = src.lists("phase1_mean_abs_dw", sl)
-            p2 = src.lists("phase2_mean_abs_dw", sl)
-            if lengths.shape == p1.shape == p2.shape == r.shape:  # else: not recorded
-                reached = lengths >= switch[sl, None]  # NaN switch: False
-                dw1[sl] = np.where(reached, np.nan_to_num(p1), 0.0).sum(axis=1)
-                dw2[sl] = np.where(reached, np.nan_to_num(p2), 0.0).sum(axis=1)
-                n2[sl] = reached.sum(axis=1)
+    if means:
+        reward, baseline = _scalar_column(src, "reward"), _scalar_column(src, "baseline")
+        gain = _scalar_column(src, "gain")
+        g_odd, g_even = np.full(n, np.nan), np.full(n, np.nan)
+        n_ep = _scalar_column(src, "n_episodes") if "n_episodes" in src else np.full(n, np.nan)
+        n_ep = np.nan_to_num(n_ep, nan=0).astype(np.int64)
+        b1, b2 = _scalar_column(src, "baseline_phase1"), _scalar_column(src, "baseline_phase2")
+        gp1, gp2 = _scalar_column(src, "gain_phase1"), _scalar_column(src, "gain_phase2")
+        m1, m2 = _scalar_column(src, "dw_phase1"), _scalar_column(src, "dw_phase2")
+    else:
+        reward, baseline, g_odd, g_even, b1, b2, gp1, gp2, m1, m2 = (
+            np.full(n, np.nan) for _ in range(10)
+        )
+        n_ep = np.zeros(n, dtype=np.int64)
+        has_dw = (
+            all(c in src for c in ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw"))
+            and np.isfinite(switch).any()
+        )
+        has_phases = all(
+            c in src for c in ("phase1_rewards", "phase2_rewards", "baseline_phase1_rewards")
+        )
+        for start in range(0, n, chunk_rows):
+            sl = slice(start, min(n, start + chunk_rows))
+            r = src.lists("rewards", sl)
+            b = src.lists("baseline_rewards", sl)
+            if r.shape != b.shape:
+                raise ValueError(
+                    f"rewards {r.shape} and baseline_rewards {b.shape} differ: "
+                    "the baseline must be on the same seeds"
+                )
+            n_ep[sl] = r.shape[1]
+            reward[sl], baseline[sl] = _mean(r), _mean(b)
+            g_odd[sl] = _mean(r[:, 0::2]) - _mean(b[:, 0::2])
+            g_even[sl] = _mean(r[:, 1::2]) - _mean(b[:, 1::2])
+            if has_phases:
+                p1, p2 = src.lists("phase1_rewards", sl), src.lists("phase2_rewards", sl)
+                bp1 = src.lists("baseline_phase1_rewards", sl)
+                if p1.shape == p2.shape == bp1.shape == r.shape:  # else: not recorded
+                    b1[sl], b2[sl] = _mean(bp1), _mean(b - bp1)
+                    gp1[sl], gp2[sl] = _mean(p1) - b1[sl], _mean(p2) - b2[sl]
+            if has_dw and np.isfinite(switch[sl]).any():
+                lengths = src.lists("lengths", sl)
+                p1 = src.lists("phase1_mean_abs_dw", sl)
+                p2 = src.lists("phase2_mean_abs_dw", sl)
+                if lengths.shape == p1.shape == p2.shape == r.shape:  # else: not recorded
+                    m1[sl], m2[sl] = _mean(p1), _mean(p2)
+                    reached = lengths >= switch[sl, None]  # NaN switch: False
+                    dw1[sl] = np.where(reached, np.nan_to_num(p1), 0.0).sum(axis=1)
+                    dw2[sl] = np.where(reached, np.nan_to_num(p2), 0.0).sum(axis=1)
+                    n2[sl] = reached.sum(axis=1)
+        gain = reward - baseline
 
     out = pd.DataFrame({
         "row": np.arange(n),
@@ -223,12 +266,19 @@ def prepare(sweep: pd.DataFrame | pa.Table, chunk_rows: int = 200_000) -> pd.Dat
         "n_episodes": n_ep,
         "reward": reward,
         "baseline": baseline,
-        "gain": reward - baseline,
+        "gain": gain,
         "gain_odd": g_odd,
         "gain_even": g_even,
         "dw1_sum": dw1,
         "dw2_sum": dw2,
         "n_phase2": n2,
+        "baseline_phase1": b1,
+        "baseline_phase2": b2,
+        "gain_phase1": gp1,
+        "gain_phase2": gp2,
+        "dw_phase1": m1,
+        "dw_phase2": m2,
+        "per_episode": np.full(n, not means),
     })  # fmt: skip
     keys = ["variant", "switch_step", "protocol"]
     grouped = out.groupby(keys, dropna=False, sort=False, observed=True)  # by first row
@@ -254,8 +304,29 @@ _EVERY_SWEEP = (
     "rewards",
     "baseline_rewards",
 )
-_SWITCH_ONLY = ("lengths", "phase1_mean_abs_dw", "phase2_mean_abs_dw")
+_SWITCH_ONLY = (
+    "lengths",
+    "phase1_mean_abs_dw",
+    "phase2_mean_abs_dw",
+    "phase1_rewards",
+    "phase2_rewards",
+    "baseline_phase1_rewards",
+)
 SWEEP_COLUMNS = (*_EVERY_SWEEP, *_SWITCH_ONLY, "baseline_lengths")
+# the columns of an imported published sweep (per-row means; runs.analysis.importing)
+MEANS_COLUMNS = (
+    *_EVERY_SWEEP[:8],
+    "n_episodes",
+    "reward",
+    "baseline",
+    "gain",
+    "baseline_phase1",
+    "baseline_phase2",
+    "gain_phase1",
+    "gain_phase2",
+    "dw_phase1",
+    "dw_phase2",
+)
 
 
 def load_sweep(path: str | Path, raw: bool = False, batch_rows: int = 200_000) -> pd.DataFrame:
@@ -265,13 +336,17 @@ def load_sweep(path: str | Path, raw: bool = False, batch_rows: int = 200_000) -
     at a time without per-cell Python objects (a 3.75M-row sweep needs a few hundred MB,
     where ``pandas.read_parquet`` of it needs > 10 GB); the weight-change columns are read
     only when the sweep has switch steps. ``raw=True`` gives the pandas frame of
-    :data:`SWEEP_COLUMNS` instead (what :func:`unsolved_fraction` needs).
+    :data:`SWEEP_COLUMNS` instead (what :func:`unsolved_fraction` needs). An imported
+    published sweep (per-row means, :data:`MEANS_COLUMNS`) is read whole: it has no lists.
     """
     import pyarrow.compute as pc
     import pyarrow.dataset as ds
 
     dataset = ds.dataset(str(path), format="parquet")
     names = dataset.schema.names
+    if "rewards" not in names and "reward" in names:  # imported: means only
+        table = dataset.to_table(columns=[c for c in MEANS_COLUMNS if c in names])
+        return table.to_pandas() if raw else prepare(table)
     if raw:
         return dataset.to_table(columns=[c for c in SWEEP_COLUMNS if c in names]).to_pandas()
     cols = [c for c in _EVERY_SWEEP if c in names]
@@ -301,18 +376,18 @@ def load_sweep(path: str | Path, raw: bool = False, batch_rows: int = 200_000) -
 
 
 def _first_max(frame: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
-    """The row of each ``keys`` group with the largest ``value``; ties: grid order
-    (eta, then decay, ascending). NaN values lose; a group of NaNs only is left out."""
+    """The row of each ``keys`` group with the largest ``value``; ties: the first such row
+    in ``frame``'s order (pandas ``idxmax``, the published rule: for a prepared frame that
+    is the sweep file's order, for a per-point table sorted by (eta, decay) it is the
+    ascending grid order). NaN values lose; a group of NaNs only is left out."""
     if frame.empty:
         return frame.iloc[:0].reset_index(drop=True)
     grouped = frame.groupby(keys, observed=True, sort=False, dropna=False)
     gid = grouped.ngroup().to_numpy()
     v = frame[value].to_numpy(np.float64)
     top = grouped[value].transform("max").to_numpy(np.float64)
-    cand = np.flatnonzero(v == top)  # the maxima (NaN == NaN is False)
-    order = cand[
-        np.lexsort((frame["decay"].to_numpy()[cand], frame["eta"].to_numpy()[cand], gid[cand]))
-    ]
+    cand = np.flatnonzero(v == top)  # the maxima (NaN == NaN is False), in frame order
+    order = cand[np.argsort(gid[cand], kind="stable")]
     g = gid[order]
     first = np.ones(len(order), dtype=bool)
     first[1:] = g[1:] != g[:-1]
