@@ -31,7 +31,15 @@ operators:
   indpb: 0.1
   sigma: 0.05
   eta_poly: 20.0
-plasticity: {}             # per condition overrides, e.g. {C: {eta_range: [-0.1, 0.1]}}
+plasticity:                # per condition overrides (null: the paper's value for the task),
+  B:                       # e.g. plasticity.C.eta_range=[-0.1,0.1]; lambda values lie in [0, 1]
+    eta: null
+    decay: null
+  C:
+    eta_range: null
+    decay_range: null
+    eta_sigma: null
+    decay_sigma: null
 out: outputs/campaigns/${name}
 tracking_uri: sqlite:///mlflow.db
 artifact_root: mlartifacts

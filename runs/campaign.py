@@ -116,6 +116,13 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
         specs = []
         for name in conditions:
             condition = make_condition(name, task.name, **overrides.get(name, {}))
+            decays = (condition.decay, *condition.decay_range)
+            if not all(0.0 <= d <= 1.0 for d in decays):  # also NaN
+                raise ValueError(
+                    f"plasticity.{name}: decay (lambda) and decay_range must lie in [0, 1], "
+                    f"the rule's domain; got decay {condition.decay}, "
+                    f"decay_range {list(condition.decay_range)}"
+                )
             specs += [RunSpec(cfg.name, condition, seed, fitness, shape, ga, ops) for seed in seeds]
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None

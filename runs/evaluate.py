@@ -36,6 +36,17 @@ def _as_list(value: Any) -> list:
     return list(value) if isinstance(value, list | tuple) else [value]
 
 
+def checked_decays(values: list, where: str = "decay") -> list:
+    """Lambda values of the rule's domain, [0, 1] (the decay pulls the plastic part back
+    towards zero; below 0 it pushes it away, above 1 it flips its sign)."""
+    bad = [v for v in values if not (isinstance(v, int | float) and 0.0 <= v <= 1.0)]
+    if bad:
+        raise ValueError(
+            f"{where} (lambda) values must lie in [0, 1], the rule's domain; got {bad}"
+        )
+    return values
+
+
 def command_settings(cfg: DictConfig) -> tuple[Episodes, Points]:
     """The command's default episodes and grid; every problem is a UsageError."""
     try:
@@ -44,7 +55,7 @@ def command_settings(cfg: DictConfig) -> tuple[Episodes, Points]:
         episodes = Episodes(
             cfg.task, tuple(_as_list(cfg.seeds)), variant, cfg.switch_step, cfg.rule
         )
-        points = Points.grid(_as_list(cfg.eta), _as_list(cfg.decay), cfg.protocol)
+        points = Points.grid(_as_list(cfg.eta), checked_decays(_as_list(cfg.decay)), cfg.protocol)
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None
     return episodes, points
@@ -66,7 +77,7 @@ def line_settings(
         )
     if "eta" in record or "decay" in record:
         etas = _as_list(record.get("eta", 0.0))
-        decays = _as_list(record.get("decay", 0.0))
+        decays = checked_decays(_as_list(record.get("decay", 0.0)), "the line's decay")
         points = Points.grid(etas, decays, protocol)
     return episodes, points
 

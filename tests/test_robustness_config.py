@@ -37,3 +37,73 @@ def assert_refused(capsys, tmp_path, message, command="campaign"):
 def test_invalid_genome_settings_fail_before_work(tmp_path, capsys, override, message):
     assert main(campaign(tmp_path, *override.split())) == 2
     assert_refused(capsys, tmp_path, message)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("plasticity.C.decay_range=[-0.1,0.1]", "plasticity.C: decay (lambda) and decay_range"),
+        ("plasticity.C.decay_range=[0.0,1.5]", "decay_range [0.0, 1.5]"),
+        ("plasticity.B.decay=-0.01", "plasticity.B: decay (lambda) and decay_range must lie"),
+    ],
+)
+def test_condition_decay_outside_the_rule_domain_fails_before_work(
+    tmp_path, capsys, override, message
+):
+    assert main(campaign(tmp_path, override)) == 2
+    assert_refused(capsys, tmp_path, message)
+
+
+def _genome_file(tmp_path):
+    import json
+
+    from morphoplast.development import random_genome
+
+    genome = random_genome(3_000_005).to_dict()
+    lines = [{"genome": genome}, {"genome": genome, "decay": [-0.5]}, {"genome": genome}]
+    src = tmp_path / "in.jsonl"
+    src.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    return src
+
+
+@pytest.mark.parametrize("decay", ["[-0.5]", "[0.0,1.5]", "-0.001"])
+def test_evaluate_refuses_a_decay_outside_the_rule_domain(tmp_path, capsys, decay):
+    out = tmp_path / "out.jsonl"
+    args = ["evaluate", f"input={_genome_file(tmp_path)}", f"out={out}", f"decay={decay}"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "decay (lambda) values must lie in [0, 1], the rule's domain" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_line_with_a_negative_decay_is_an_error_line(tmp_path):
+    import json
+
+    out = tmp_path / "out.jsonl"
+    args = ["evaluate", f"input={_genome_file(tmp_path)}", f"out={out}", "seeds=[42]"]
+    assert main(args) == 1
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["line"] for r in rows] == [1, 2, 3]
+    assert "the line's decay (lambda) values must lie in [0, 1]" in rows[1]["error"]
+    assert "error" not in rows[0] and "error" not in rows[2]
+
+
+@pytest.mark.parametrize("decay", ["[-0.5]", "[0.0,-0.01]", "[2.0]"])
+def test_a_sweep_refuses_a_decay_outside_the_rule_domain(tmp_path, capsys, decay):
+    out = tmp_path / "sweep"
+    args = ["sweep", "study=primary", f"grid.decay={decay}", f"pool={tmp_path / 'pool'}"]
+    assert main([*args, f"out={out}", "executor=serial"]) == 2
+    err = capsys.readouterr().err
+    assert "grid.decay values must lie in [0, 1]" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_condition_override_in_range_is_applied():
+    from morphoplast.runs.campaign import campaign_specs
+    from morphoplast.runs.cli import compose
+
+    specs = campaign_specs(compose("campaign", ["plasticity.C.decay_range=[0.0,0.05]"]))
+    (c,) = {s.condition for s in specs if s.condition.name == "C"}
+    assert c.decay_range == (0.0, 0.05) and c.eta_range == (-0.5, 0.5)
+    (b,) = {s.condition for s in specs if s.condition.name == "B"}
+    assert (b.eta, b.decay) == (-0.01, 0.01)  # null: the paper's values
