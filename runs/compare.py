@@ -2,10 +2,23 @@
 
 Reads every finished (condition, seed) run of the MLflow experiment and writes a Markdown
 report with PNG figures (also logged to MLflow as the experiment's ``compare`` run), with
-the statistics of spec section 7: final fitness per condition with Mann-Whitney U tests,
-generations to reach a fitness level, convergence curves (median and IQR over seeds), the
-evolved eta per run with a binomial sign test, best and population-mean eta trajectories,
-and the final bests' neuron and connection counts with tests.
+the statistics of spec section 7 as the published numbers were computed
+(``/work/shared/spec/STATISTICS.md`` 14):
+
+* final fitness (the last generation's best) per condition; per pair of conditions the
+  two-sided Mann-Whitney U (scipy defaults), its Bonferroni correction (p x the number of
+  pairs, capped at 1) and Cohen's d = (mean a - mean b) / sqrt((sa^2 + sb^2) / 2) with
+  POPULATION SDs (ddof 0), as published;
+* generations to reach a fitness level L: m(g) = the median over the condition's runs of
+  best_fitness at generation g (g = 0 the initial population), the answer the first g with
+  m(g) >= L, -1 if none (runs that never reach L are neither dropped nor imputed); the
+  same for L = 90% of the final median (``convergence_gen_90pct``);
+* convergence curves (median and IQR over seeds);
+* the evolved eta (final best of each run) with the exact two-sided binomial sign test
+  (k = #eta < 0 of n = #eta != 0), the eta trajectories (median and 25/75 percentiles of
+  ``best_eta`` and ``mean_eta`` per generation);
+* the final bests' neuron and connection counts with uncorrected Mann-Whitney tests;
+* how often the best eta's sign changed after the top fitness was first reached.
 """
 
 from __future__ import annotations
@@ -66,8 +79,165 @@ def load_campaign(uri: str, experiment: str) -> tuple[pd.DataFrame, dict[str, di
 
 
 def generations_to_reach(curve: np.ndarray, level: float) -> float:
-    hit = np.flatnonzero(curve >= level)
-    return float(hit[0]) if hit.size else np.nan
+    """The first generation at which one run's ``curve`` reaches ``level``; -1 if never."""
+    hit = np.flatnonzero(np.asarray(curve, dtype=np.float64) >= level)
+    return float(hit[0]) if hit.size else -1.0
+
+
+def median_curve(curves: list[np.ndarray]) -> np.ndarray:
+    """m(g): the median over runs at each generation (runs of unequal length: over the
+    runs that have generation g)."""
+    if not curves:
+        return np.zeros(0)
+    n = max(len(c) for c in curves)
+    stack = np.array(
+        [np.pad(np.asarray(c, float), (0, n - len(c)), constant_values=np.nan) for c in curves]
+    )
+    with np.errstate(all="ignore"):
+        return np.nanmedian(stack, axis=0)
+
+
+def generations_to_level(curves: list[np.ndarray], level: float) -> int:
+    """STATISTICS.md 14: the first generation g with median-over-runs best fitness m(g) >=
+    ``level``, -1 if none. Every run counts at every generation (a run that never reaches
+    the level keeps pulling the median down; it is not dropped)."""
+    hit = np.flatnonzero(median_curve(curves) >= level)
+    return int(hit[0]) if hit.size else -1
+
+
+def level_table(curves: dict, by_condition: dict[str, list], level: float) -> pd.DataFrame:
+    """Per condition: ``runs``, ``generations_to_level`` (the median-curve rule at
+    ``level``), ``runs_never_reaching`` (runs whose own curve never reaches it),
+    ``final_median`` (m at the last generation), ``level_90pct`` (= 0.9 x final_median) and
+    ``convergence_gen_90pct`` (the median-curve rule at that level)."""
+    rows = []
+    for cond, keys in by_condition.items():
+        cs = [curves[k]["best_fitness"] for k in keys]
+        m = median_curve(cs)
+        final = float(m[-1]) if m.size else np.nan
+        rows.append(
+            {
+                "condition": cond,
+                "runs": len(cs),
+                "level": level,
+                "generations_to_level": generations_to_level(cs, level),
+                "runs_never_reaching": int(sum(generations_to_reach(c, level) < 0 for c in cs)),
+                "final_median": final,
+                "level_90pct": 0.9 * final,
+                "convergence_gen_90pct": generations_to_level(cs, 0.9 * final) if cs else -1,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def cohens_d_population(x: np.ndarray, y: np.ndarray) -> float:
+    """(mean x - mean y) / sqrt((sx^2 + sy^2) / 2) with population SDs (ddof 0), the
+    published co-evolution d; 0 for two identical constant groups, NaN when the SDs are 0
+    and the means differ, or a group is empty."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if not (x.size and y.size):
+        return np.nan
+    pooled = np.sqrt((x.var() + y.var()) / 2.0)
+    diff = x.mean() - y.mean()
+    if pooled == 0:
+        return 0.0 if diff == 0 else np.nan
+    return float(diff / pooled)
+
+
+def _mw(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    if not (x.size and y.size):
+        return np.nan, np.nan
+    if np.unique(np.concatenate([x, y])).size == 1:  # all equal: no difference at all
+        return x.size * y.size / 2, 1.0
+    res = stats.mannwhitneyu(x, y, alternative="two-sided")
+    return float(res.statistic), float(res.pvalue)
+
+
+def final_fitness_tests(table: pd.DataFrame, column: str = "best_fitness") -> pd.DataFrame:
+    """Per pair (a, b) of conditions (ascending): ``U``, ``p`` (two-sided Mann-Whitney U,
+    scipy defaults: asymptotic with continuity and tie correction for 30 runs),
+    ``p_bonferroni`` = min(1, p x number of pairs), ``cohens_d`` (population SDs, a - b),
+    ``median_a`` / ``median_b``, ``mean_a`` / ``mean_b``."""
+    groups = {c: g[column].dropna().to_numpy() for c, g in table.groupby("condition")}
+    pairs = list(combinations(sorted(groups), 2))
+    rows = []
+    for a, b in pairs:
+        x, y = groups[a], groups[b]
+        u, p = _mw(x, y)
+        rows.append(
+            {
+                "metric": column,
+                "a": a,
+                "b": b,
+                "U": u,
+                "p": p,
+                "p_bonferroni": min(1.0, p * len(pairs)) if np.isfinite(p) else np.nan,
+                "cohens_d": cohens_d_population(x, y),
+                "median_a": float(np.median(x)) if x.size else np.nan,
+                "median_b": float(np.median(y)) if y.size else np.nan,
+                "mean_a": float(np.mean(x)) if x.size else np.nan,
+                "mean_b": float(np.mean(y)) if y.size else np.nan,
+            }
+        )
+    cols = ["metric", "a", "b", "U", "p", "p_bonferroni", "cohens_d"]
+    return pd.DataFrame(rows, columns=[*cols, "median_a", "median_b", "mean_a", "mean_b"])
+
+
+def _sign(v: float) -> int:
+    return int(np.sign(v))
+
+
+def sign_changed_after_top(best_fitness: np.ndarray, best_eta: np.ndarray) -> bool:
+    """Whether the best eta's sign (positive / negative / zero) at some generation after
+    the first one where ``best_fitness`` equals the run's maximum differs from its sign at
+    that generation (issue 8)."""
+    f = np.asarray(best_fitness, dtype=np.float64)
+    e = np.asarray(best_eta, dtype=np.float64)
+    if f.size == 0 or e.size == 0:
+        return False
+    g0 = int(np.flatnonzero(f == np.nanmax(f))[0])
+    if g0 >= e.size:
+        return False
+    s0 = np.sign(e[g0])
+    return bool(np.any(np.sign(e[g0 + 1 :]) != s0))
+
+
+def sign_change_table(curves: dict, by_condition: dict[str, list]) -> pd.DataFrame:
+    """Per condition: ``runs``, ``sign_changed`` (runs whose best eta changed sign after the
+    top fitness was first reached) and ``has_eta`` (False when every best_eta of the
+    condition is 0, e.g. condition A: the count is then not applicable)."""
+    rows = []
+    for cond, keys in by_condition.items():
+        etas = [curves[k]["best_eta"] for k in keys]
+        has_eta = any(np.any(np.asarray(e) != 0) for e in etas)
+        changed = sum(
+            sign_changed_after_top(curves[k]["best_fitness"], curves[k]["best_eta"]) for k in keys
+        )
+        rows.append(
+            {
+                "condition": cond,
+                "runs": len(keys),
+                "has_eta": has_eta,
+                "sign_changed": int(changed) if has_eta else None,
+            }
+        )
+    return pd.DataFrame(rows, columns=["condition", "runs", "has_eta", "sign_changed"])
+
+
+def eta_trajectory(curves: dict, keys: list) -> pd.DataFrame:
+    """Per generation: median and 25 / 75 percentiles over runs of ``best_eta`` and
+    ``mean_eta`` (the published eta trajectory)."""
+    out = {}
+    for metric in ("best_eta", "mean_eta"):
+        stack = _stack(curves, keys, metric)
+        if stack.size == 0:
+            continue
+        with np.errstate(all="ignore"):
+            q = np.nanpercentile(stack, [25, 50, 75], axis=0)
+        out |= {f"{metric}_q25": q[0], f"{metric}_median": q[1], f"{metric}_q75": q[2]}
+    t = pd.DataFrame(out)
+    t.insert(0, "generation", np.arange(len(t)))
+    return t
 
 
 def _stack(curves: dict, keys, metric: str) -> np.ndarray:
@@ -79,17 +249,13 @@ def _stack(curves: dict, keys, metric: str) -> np.ndarray:
 
 
 def mann_whitney(table: pd.DataFrame, column: str) -> list[dict]:
+    """Uncorrected two-sided Mann-Whitney U per pair of conditions (the structure tests:
+    neuron and connection counts of the final bests)."""
     out = []
     groups = {c: g[column].dropna().to_numpy() for c, g in table.groupby("condition")}
     for a, b in combinations(sorted(groups), 2):
         x, y = groups[a], groups[b]
-        if not (x.size and y.size):
-            u = p = np.nan
-        elif np.unique(np.concatenate([x, y])).size == 1:  # all equal: no difference at all
-            u, p = x.size * y.size / 2, 1.0
-        else:
-            res = stats.mannwhitneyu(x, y, alternative="two-sided")
-            u, p = float(res.statistic), float(res.pvalue)
+        u, p = _mw(x, y)
         out.append(
             {
                 "metric": column,
@@ -105,6 +271,7 @@ def mann_whitney(table: pd.DataFrame, column: str) -> list[dict]:
 
 
 def sign_test(etas: np.ndarray) -> dict:
+    """Exact two-sided binomial test (p = 0.5) of k = #(eta < 0) among n = #(eta != 0)."""
     etas = etas[np.isfinite(etas)]
     negative = int((etas < 0).sum())
     nonzero = int((etas != 0).sum())
@@ -129,6 +296,10 @@ def _markdown_table(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _fmt_table(df: pd.DataFrame, columns: dict[str, str] | None = None) -> str:
+    return _markdown_table(df if columns is None else df[list(columns)].rename(columns=columns))
+
+
 def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) -> Path:
     table, curves = load_campaign(uri, experiment)
     out.mkdir(parents=True, exist_ok=True)
@@ -145,22 +316,20 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
             final_fitness_median=("best_fitness", "median"),
             final_fitness_q25=("best_fitness", lambda s: s.quantile(0.25)),
             final_fitness_q75=("best_fitness", lambda s: s.quantile(0.75)),
-            generations_to_level_median=("generations_to_level", "median"),
-            reached_level=("generations_to_level", lambda s: int(s.notna().sum())),
             neurons_median=("best_neurons", "median"),
             edges_median=("best_edges", "median"),
         )
         .reset_index()
     )
+    levels = level_table(curves, by_condition, level)
+    final_tests = final_fitness_tests(table)
     tests = pd.DataFrame(
-        [
-            t
-            for col in ("best_fitness", "generations_to_level", "best_neurons", "best_edges")
-            for t in mann_whitney(table, col)
-        ]
+        [t for col in ("best_neurons", "best_edges") for t in mann_whitney(table, col)]
     )
+    signs = sign_change_table(curves, by_condition)
     evolved = table[table.condition == "C"]
     eta_test = sign_test(evolved["best_eta"].to_numpy()) if not evolved.empty else None
+    trajectory = eta_trajectory(curves, by_condition["C"]) if not evolved.empty else None
 
     figures = []
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -204,16 +373,52 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
 
     table.to_csv(out / "runs.csv", index=False)
     tests.to_csv(out / "tests.csv", index=False)
+    final_tests.to_csv(out / "final_fitness_tests.csv", index=False)
+    levels.to_csv(out / "generations_to_level.csv", index=False)
+    signs.to_csv(out / "eta_sign_changes.csv", index=False)
+    csvs = [
+        out / "runs.csv",
+        out / "tests.csv",
+        out / "final_fitness_tests.csv",
+        out / "generations_to_level.csv",
+        out / "eta_sign_changes.csv",
+    ]
+    if trajectory is not None:
+        trajectory.to_csv(out / "eta_trajectory.csv", index=False)
+        csvs.append(out / "eta_trajectory.csv")
     report = out / "report.md"
+    shown_signs = signs.assign(
+        sign_changed=[
+            f"{int(r.sign_changed)} / {r.runs}" if r.has_eta else "n/a" for r in signs.itertuples()
+        ]
+    )
     parts = [
         f"# Campaign `{experiment}`\n",
         f"{len(table)} finished runs; conditions {', '.join(conditions)}; "
         f"generations per run: {sorted(table.generations.unique().tolist())}.\n",
-        "## Final fitness, time to reach the level, final best size\n",
-        f"Level for *generations to reach*: best fitness >= {level}.\n",
+        "## Final fitness (last generation's best) and final best size\n",
         _markdown_table(summary),
-        "## Mann-Whitney U tests (two-sided)\n",
+        "## Final fitness: Mann-Whitney U per pair, Bonferroni, Cohen's d\n",
+        "Two-sided Mann-Whitney U (scipy defaults); Bonferroni p = min(1, p x "
+        f"{len(final_tests)} pairs); Cohen's d = (mean a - mean b) / sqrt((sa^2 + sb^2) / 2) "
+        "with population SDs (ddof 0), as published.\n",
+        _markdown_table(final_tests),
+        "## Generations to reach a fitness level\n",
+        f"m(g) = median over the runs of best fitness at generation g (0 = the initial "
+        f"population); generations to level = the first g with m(g) >= {level} (-1: never). "
+        "Runs that never reach the level are kept in the median, not dropped; "
+        "`convergence_gen_90pct` uses the level 0.9 x m(last generation).\n",
+        _markdown_table(levels),
+        "## Mann-Whitney U tests of the final bests' size (two-sided, uncorrected)\n",
         _markdown_table(tests),
+        "## Sign of the best η after the top fitness was first reached\n",
+        "Per run: the first generation whose best fitness equals the run's maximum; the run "
+        "counts as changed if any later generation's best η has another sign (positive / "
+        "negative / zero). n/a: the condition has no η (always 0).\n",
+        _fmt_table(
+            shown_signs,
+            {"condition": "condition", "runs": "runs", "sign_changed": "sign changed / runs"},
+        ),
     ]
     if eta_test:
         parts += [
@@ -223,6 +428,13 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
             f"median evolved eta = {eta_test['median_eta']:.4g}.\n",
             _markdown_table(evolved[["seed", "best_eta", "best_decay", "best_fitness"]]),
         ]
+    if trajectory is not None and len(trajectory):
+        last = len(trajectory) - 1
+        at = sorted({0, last // 4, last // 2, 3 * last // 4, last})
+        parts += [
+            "## η trajectory (condition C): median and 25 / 75 percentiles over runs\n",
+            _markdown_table(trajectory.iloc[at]),
+        ]
     parts += ["## Figures\n"] + [f"![{p.stem}]({p.name})\n" for p in figures]
     report.write_text("\n".join(parts))
 
@@ -231,16 +443,33 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
     run = tracking.open_run(
         client, exp_id, f"{experiment}/compare", "compare", tags={"report": "compare"}
     )
-    tracking.log_files(
-        client, run.info.run_id, [report, out / "runs.csv", out / "tests.csv", *figures], "compare"
-    )
+    tracking.log_files(client, run.info.run_id, [report, *csvs, *figures], "compare")
+    metrics = {}
+    for r in final_tests.itertuples():
+        pair = f"{r.a}_vs_{r.b}"
+        metrics |= {
+            f"final_fitness.mw_p.{pair}": r.p,
+            f"final_fitness.mw_p_bonferroni.{pair}": r.p_bonferroni,
+            f"final_fitness.cohens_d.{pair}": r.cohens_d,
+        }
+    for r in levels.itertuples():
+        metrics |= {
+            f"generations_to_level.{r.condition}": r.generations_to_level,
+            f"convergence_gen_90pct.{r.condition}": r.convergence_gen_90pct,
+            f"runs_never_reaching_level.{r.condition}": r.runs_never_reaching,
+        }
+    for r in signs.itertuples():
+        if r.has_eta:
+            metrics[f"eta_sign_changed_after_top.{r.condition}"] = r.sign_changed
     if eta_test:
-        tracking.log_step_metrics(
-            client,
-            run.info.run_id,
-            0,
-            {"eta_sign_test_p": eta_test["p"], "eta_negative_runs": eta_test["negative"]},
-        )
+        metrics |= {
+            "eta_sign_test_p": eta_test["p"],
+            "eta_negative_runs": eta_test["negative"],
+            "eta_median": eta_test["median_eta"],
+        }
+    metrics = {k: float(v) for k, v in metrics.items() if v is not None and np.isfinite(v)}
+    if metrics:
+        tracking.log_step_metrics(client, run.info.run_id, 0, metrics)
     tracking.mark_done(client, run.info.run_id)
     return report
 
