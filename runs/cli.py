@@ -82,6 +82,9 @@ def main(argv: list[str] | None = None) -> int:
             with initialize_config_module(config_module="morphoplast.conf", version_base="1.3"):
                 print(OmegaConf.to_yaml(hydra_compose(config_name=command, overrides=overrides)))
             return 0
+        from .progress import progress_interval
+
+        progress_interval()  # a bad MORPHOPLAST_PROGRESS_INTERVAL fails before any work
         module, function, _ = COMMANDS[command]
         run = getattr(importlib.import_module(f"morphoplast.runs.{module}"), function)
         return int(run(cfg) or 0)

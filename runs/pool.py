@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig
-from tqdm import tqdm
 
 from ..development import Genome, Network, controller_network, random_genome
 from ..development.grow import DEFAULT_LIMITS, DevelopmentLimits, develop
@@ -33,6 +32,7 @@ from ..evo.executors import make_executor
 from .develop import limits_of
 from .errors import UsageError
 from .parts import PartWriter, read_manifest, read_parts
+from .progress import ChunkProgress
 from .schema import POOL_SCHEMA
 
 # The published pools: network i is the genome of seed start + i on this grid.
@@ -214,21 +214,13 @@ def _run_chunks(writer: PartWriter, jobs: list, executor, desc: str) -> int:
     """Run the jobs whose parts are missing, a window at a time, writing parts in order."""
     todo = [(i, job) for i, job in enumerate(jobs) if not writer.done(i)]
     window = max(2 * getattr(executor, "workers", 1), 2)
-    bar = tqdm(
-        total=len(jobs),
-        initial=len(jobs) - len(todo),
-        desc=desc,
-        unit="part",
-        disable=None,
-        file=sys.stderr,
-    )
-    for start in range(0, len(todo), window):
-        batch = todo[start : start + window]
-        results = executor.map(_call, [job for _, job in batch])
-        for (index, _), rows in zip(batch, results, strict=True):
-            writer.write(index, rows)
-            bar.update(1)
-    bar.close()
+    with ChunkProgress(desc, len(jobs), len(jobs) - len(todo)) as progress:
+        for start in range(0, len(todo), window):
+            batch = todo[start : start + window]
+            results = executor.map(_call, [job for _, job in batch])
+            for (index, _), rows in zip(batch, results, strict=True):
+                writer.write(index, rows)
+                progress.update(1)
     return len(todo)
 
 
@@ -249,26 +241,18 @@ def _run_until_valid(
         valid += pq.ParquetFile(writer.path(index)).metadata.num_rows
         index += 1
     window = max(2 * getattr(executor, "workers", 1), 2)
-    bar = tqdm(
-        total=spec.n_valid,
-        initial=min(valid, spec.n_valid),
-        desc="pool",
-        unit="network",
-        disable=None,
-        file=sys.stderr,
-    )
     ran = 0
-    while valid < spec.n_valid:
-        firsts = [(index + j) * spec.chunk for j in range(window)]
-        jobs = [(genome_chunk, (spec, first, first + spec.chunk, limits)) for first in firsts]
-        for rows in executor.map(_call, jobs):
-            rows = rows[: spec.n_valid - valid]
-            writer.write(index, rows)
-            index, valid, ran = index + 1, valid + len(rows), ran + 1
-            bar.update(len(rows))
-            if valid >= spec.n_valid:
-                break
-    bar.close()
+    with ChunkProgress("pool", spec.n_valid, min(valid, spec.n_valid), "valid network") as bar:
+        while valid < spec.n_valid:
+            firsts = [(index + j) * spec.chunk for j in range(window)]
+            jobs = [(genome_chunk, (spec, first, first + spec.chunk, limits)) for first in firsts]
+            for rows in executor.map(_call, jobs):
+                rows = rows[: spec.n_valid - valid]
+                writer.write(index, rows)
+                index, valid, ran = index + 1, valid + len(rows), ran + 1
+                bar.update(len(rows))
+                if valid >= spec.n_valid:
+                    break
     return ran
 
 
@@ -358,8 +342,7 @@ def _import_jobs(cfg: DictConfig, out: Path, limits: DevelopmentLimits):
     }
     size = max(1, int(cfg.chunk) // 10)
     jobs = [
-        (import_chunk, (task, records[i : i + size], limits))
-        for i in range(0, len(records), size)
+        (import_chunk, (task, records[i : i + size], limits)) for i in range(0, len(records), size)
     ]
     return PartWriter(out, POOL_SCHEMA, settings), jobs
 
