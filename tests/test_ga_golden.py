@@ -10,11 +10,13 @@ import json
 from functools import partial
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from golden import GOLDEN_DIR, load_golden
-from morphoplast.development import random_genome
+from morphoplast.development import Genome, grow_network, random_genome
 from morphoplast.development.variation import crossover, mutate
+from morphoplast.evaluation.controller import dense_weights, matvec_tanh_numpy
 from morphoplast.evo import ranking
 from morphoplast.evo.algorithm import GASettings, evaluate_population, run_ga
 from morphoplast.evo.executors import make_executor
@@ -55,7 +57,9 @@ def published(task: str, condition: str, run: int) -> list[dict]:
     return records
 
 
-def reproduce(task: str, condition: str, run: int, generations: int, out: Path, **ga) -> list:
+def reproduce(
+    task: str, condition: str, run: int, generations: int, out: Path, on_generation=None, **ga
+) -> list:
     overrides = [
         f"campaign={PRESETS[task]}",
         f"conditions=[{condition}]",
@@ -72,6 +76,7 @@ def reproduce(task: str, condition: str, run: int, generations: int, out: Path, 
             spec.seed,
             partial(executor.map, partial(individual_fitness, spec.task)),
             out / "checkpoint.json",
+            on_generation,
         )
     finally:
         executor.close()
@@ -88,7 +93,7 @@ def first_difference(history: list[dict], records: list[dict]) -> tuple | None:
 
 @pytest.mark.parametrize(
     ("task", "condition", "run", "generations"),
-    [("cartpole", "C", 0, 30), ("cartpole", "C", 2, 12), ("acrobot_ns", "C", 0, 3)],
+    [("cartpole", "C", 0, 30), ("cartpole", "A", 1, 10), ("acrobot_ns", "C", 0, 3)],
 )
 def test_published_runs_reproduced_generation_by_generation(
     tmp_path, task, condition, run, generations
@@ -98,13 +103,89 @@ def test_published_runs_reproduced_generation_by_generation(
     assert first_difference(history, published(task, condition, run)) is None
 
 
+PROMOTED_GENERATIONS = {("cartpole", "C", 2): [6, 7, 17, 20, 42, 82, 85, 161, 176]}
+"""Where a published record's mean and SD of fitness (only) come from NumPy 2's float64
+promotion of mutated genes in the published code (README; the test below proves the
+first); every other field of those runs, and every field of the others, is exact."""
+
+
 @pytest.mark.full_golden
 @pytest.mark.parametrize(("task", "condition", "run"), PUBLISHED_RUNS)
 def test_every_published_run_reproduced_through_generation_200(tmp_path, task, condition, run):
     records = published(task, condition, run)
     assert not any(r["after_resume"] for r in records)  # none of these was resumed
     history = reproduce(task, condition, run, 200, tmp_path)
+    promoted = PROMOTED_GENERATIONS.get((task, condition, run), [])
+    differing = [
+        ours["generation"]
+        for ours, theirs in zip(history, records, strict=True)
+        if ours["mean_fitness"] != pytest.approx(theirs["mean_fitness"], rel=0, abs=1e-12)
+    ]
+    assert differing == promoted
+    for gen in promoted:
+        history[gen]["mean_fitness"] = records[gen]["mean_fitness"]
+        history[gen]["std_fitness"] = records[gen]["std_fitness"]
     assert first_difference(history, records) is None
+
+
+def promoted_fitness(individual: dict, episodes=range(42, 62)) -> float:
+    """CartPole fitness as the published code computed it when eta or lambda is a
+    ``numpy.float64`` (a gene mutated through ``numpy.clip``): NumPy 2 (NEP 50) then
+    promotes ``(1 - lambda) * p + eta * h`` to float64, so p and delta are float64 and the
+    float32 weights are updated in place (``w += delta``)."""
+    net = grow_network(Genome.from_dict(individual["genome"]), 4, 2)
+    eta, lam = np.float64(individual["eta"]), np.float64(individual["decay"])
+    env = gym.make("CartPole-v1")
+    total = 0
+    for seed in episodes:
+        w = net.weight.astype(np.float32)
+        p = np.zeros(net.n_edges, dtype=np.float32)
+        x = np.zeros(net.n_neurons, dtype=np.float32)
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            x[net.inputs] = obs
+            W = dense_weights(net.n_neurons, net.post, net.pre, w)
+            h = np.zeros(net.n_edges, dtype=np.float32)
+            for _ in range(net.thinking_steps):
+                y = matvec_tanh_numpy(W, x)
+                h += y[net.post] * x[net.pre]
+                x = y
+            obs, reward, terminated, truncated, _ = env.step(int(np.argmax(x[net.outputs])))
+            total += reward
+            done = terminated or truncated
+            p_new = (1 - lam) * p + eta * h
+            w += p_new - p
+            p = p_new
+    return total / len(episodes) / 500
+
+
+def test_cartpole_C_run_002_differs_by_numpy_2_promotion_in_the_published_code(tmp_path):
+    """The one published run not reproduced (README): generation 6's mean fitness differs
+    through one individual, whose lambda was just mutated (a numpy.float64); computed with
+    NumPy 2's float64 promotion it gets the published fitness, and the published mean,
+    median and SD follow exactly."""
+    populations = {}
+    history = reproduce(
+        "cartpole",
+        "C",
+        2,
+        6,
+        tmp_path,
+        lambda stats, pop: populations.update({stats["generation"]: pop}),
+    )
+    records = published("cartpole", "C", 2)
+    assert first_difference(history, records)[:2] == (6, "mean_fitness")
+    population = populations[6]
+    fitness = np.array([ind.fitness.values[0] for ind in population])
+    odd = population[47]
+    assert (round(odd.eta, 4), round(odd.decay, 5)) == (0.3968, 0.06494)
+    assert fitness[47] == pytest.approx(0.2634, abs=1e-12)
+    fitness[47] = promoted_fitness(odd.to_dict())
+    assert fitness[47] == pytest.approx(0.2627, abs=1e-12)
+    assert np.mean(fitness) == pytest.approx(records[6]["mean_fitness"], abs=1e-12)
+    assert np.std(fitness) == pytest.approx(records[6]["std_fitness"], abs=1e-12)
+    assert np.median(fitness) == records[6]["median_fitness"]
 
 
 def test_tie_order_matters_for_the_published_runs(tmp_path):
