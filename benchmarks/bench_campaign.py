@@ -1,10 +1,15 @@
-"""Wall time of one full-size CartPole condition-C GA run (50 individuals x 201 generations).
+"""Wall time of full-size CartPole condition-C campaigns, and the eta-sign finding they give.
 
-    python benchmarks/bench_campaign.py [--generations 200] [--workers 2] [--seed 1000]
+    python benchmarks/bench_campaign.py [--runs 30] [--ties reference,stable]
+                                        [--generations 200] [--workers 2]
 
-Runs the real campaign code path (toolbox, cache, executor, checkpoints; no MLflow) with a
-local process pool. Target: under 10 minutes on 2 cores (the published runs took 6-7
-hours each with 8 workers).
+For each tie order, runs condition C for seeds 1000.. (50 individuals x 201 generations)
+through the real campaign code path (toolbox, cache, executor, checkpoints; no MLflow)
+with a local process pool, and prints the wall time and the paper's eta-sign statistics:
+how many final best etas are negative (binomial sign test), their median, and in how many
+runs the best eta's sign changed after the top fitness was first reached. The published
+30 runs give 21/30 negative (p = 0.043), median -0.117, 11 sign changes; each published
+run took 6-7 hours with 8 workers. ``--runs 1`` times a single run.
 """
 
 from __future__ import annotations
@@ -22,60 +27,72 @@ from morphoplast.evo.conditions import make_condition
 from morphoplast.evo.executors import make_executor
 from morphoplast.evo.fitness import FitnessTask, individual_fitness
 from morphoplast.evo.toolbox import GenomeShape, make_toolbox
+from morphoplast.runs.compare import sign_changed_after_top, sign_test
 
 PUBLISHED_SECONDS = 6.5 * 3600  # one run, 8 workers
 
 
+def run_campaign(seeds, ties: str, generations: int, executor, task) -> tuple[list, float]:
+    toolbox = make_toolbox(make_condition("C", "cartpole"), GenomeShape(10, 10))
+    settings = GASettings(population=50, generations=generations, ties=ties)
+    evaluate_many = partial(executor.map, partial(individual_fitness, task))
+    histories = []
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in seeds:
+            result = run_ga(toolbox, settings, seed, evaluate_many, Path(tmp) / f"{seed}.json")
+            histories.append(result.history)
+    return histories, time.perf_counter() - t0
+
+
+def report(ties: str, histories: list, seconds: float, workers: int) -> None:
+    n, generations = len(histories), len(histories[0])
+    final_eta = np.array([h[-1]["best_eta"] for h in histories])
+    evaluations = sum(g["evaluations"] for h in histories for g in h)
+    changed = sum(
+        sign_changed_after_top(
+            np.array([g["best_fitness"] for g in h]), np.array([g["best_eta"] for g in h])
+        )
+        for h in histories
+    )
+    test = sign_test(final_eta)
+    per_run = seconds / n
+    print(f"\nties={ties}: {n} runs x {generations} generations in {seconds:.0f} s")
+    print(
+        f"  {per_run:.1f} s per run on {workers} workers ({evaluations / seconds:.0f} "
+        f"distinct evaluations/s); published ~6.5 h per run on 8 workers: "
+        f"{PUBLISHED_SECONDS / (per_run * 201 / generations):.0f}x"
+    )
+    print(
+        f"  final best eta: {test['negative']}/{test['negative'] + test['positive']} negative "
+        f"(binomial p = {test['p']:.3g}), median {np.median(final_eta):+.4f}; "
+        f"sign changed after the top fitness was first reached in {changed}/{n} runs"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=30)
+    parser.add_argument("--ties", default="reference,stable")
     parser.add_argument("--generations", type=int, default=200)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
-    parser.add_argument("--seed", type=int, default=1000)
     args = parser.parse_args()
-    toolbox = make_toolbox(make_condition("C", "cartpole"), GenomeShape(10, 10))
-    settings = GASettings(population=50, generations=args.generations)
     task = FitnessTask("cartpole")
+    seeds = range(1000, 1000 + args.runs)
     executor = make_executor("processes", workers=args.workers)
+    print(f"machine: {os.cpu_count()} cores; {args.workers} worker processes")
+    print(f"condition C, CartPole 10x10, population 50, seeds {seeds[0]}..{seeds[-1]}")
     try:
-        executor.map(partial(individual_fitness, task), [])  # start the pool
-        executor.map(
-            partial(individual_fitness, task),  # warm each worker's numba cache
-            [toolbox.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
+        warm = make_toolbox(make_condition("C", "cartpole"), GenomeShape(10, 10))
+        executor.map(  # start the pool and warm each worker's numba cache
+            partial(individual_fitness, task),
+            [warm.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
         )
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            result = run_ga(
-                toolbox,
-                settings,
-                args.seed,
-                partial(executor.map, partial(individual_fitness, task)),
-                Path(tmp) / "checkpoint.json",
-            )
-            seconds = time.perf_counter() - t0
+        for ties in args.ties.split(","):
+            histories, seconds = run_campaign(seeds, ties, args.generations, executor, task)
+            report(ties, histories, seconds, args.workers)
     finally:
         executor.close()
-    generations = len(result.history)
-    evaluations = sum(h["evaluations"] for h in result.history)
-    slots = 50 * generations
-    print(f"machine: {os.cpu_count()} cores; {args.workers} worker processes")
-    print(f"condition C, CartPole 10x10, population 50, {generations} evaluated generations")
-    print(
-        f"wall time {seconds:.1f} s ({seconds / 60:.2f} min); target < 600 s for 201 "
-        f"generations: {'OK' if seconds * 201 / generations < 600 else 'ABOVE TARGET'}"
-    )
-    print(
-        f"{evaluations} distinct evaluations (of {slots} individual slots; the rest cached): "
-        f"{evaluations / seconds:.1f} evaluations/s, {slots / seconds:.1f} individuals/s"
-    )
-    print(
-        f"final best fitness {result.history[-1]['best_fitness']:.4f}, "
-        f"eta {result.history[-1]['best_eta']:+.4f}"
-    )
-    full = seconds * 201 / generations
-    print(
-        f"published: ~6-7 h per run with 8 workers -> {PUBLISHED_SECONDS / full:.0f}x faster "
-        f"here with {args.workers} workers"
-    )
 
 
 if __name__ == "__main__":
