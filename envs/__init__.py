@@ -11,7 +11,8 @@ from .physics import (
     physics_model,
     resolve_variant,
 )
-from .tasks import STRATA, TASKS, TaskSpec, task_spec
+from .tasks import STRATA, TASKS, FitnessScale, TaskSpec, load_tasks, task_spec, twin_tasks
+from .twin_base import Twin, env_act, register_twin
 from .twins import (
     Rollout,
     acrobot_observe,
@@ -35,23 +36,29 @@ __all__ = [
     "PhysicsModel",
     "PhysicsSwitch",
     "Rollout",
+    "FitnessScale",
     "TaskSpec",
+    "Twin",
     "Variant",
     "acrobot_observe",
     "acrobot_step",
     "apply_changes",
     "cartpole_observe",
     "cartpole_step",
+    "env_act",
     "env_observe",
     "env_reward",
     "env_step",
     "initial_states",
+    "load_tasks",
     "make_env",
     "params_for",
     "physics_model",
     "physics_phase",
+    "register_twin",
     "resolve_variant",
     "rollout_actions",
     "task_spec",
+    "twin_tasks",
     "variant_params",
 ]

@@ -1,4 +1,4 @@
-"""The C math library's ``cos``, ``sin`` and ``pow``, callable from numba, opaque to LLVM.
+"""The C math library's ``cos``, ``sin``, ``pow`` and ``powf``, callable from numba, opaque to LLVM.
 
 gymnasium's classic-control physics calls ``numpy.cos``/``numpy.sin`` on float64
 scalars (glibc ``cos``/``sin`` here) and squares with ``x**2`` on NumPy and
@@ -39,13 +39,15 @@ def _register(name: str) -> str:
 _COS = _register("cos")
 _SIN = _register("sin")
 _POW = _register("pow")
+_POWF = _register("powf")
 
 
-def _call_double(symbol: str, n_args: int):
-    """Codegen for ``double symbol(double, ...)``; pure, so LLVM may still CSE repeated calls."""
+def _call_double(symbol: str, n_args: int, real=ir.DoubleType):
+    """Codegen for ``double symbol(double, ...)`` (or ``float``); pure, so LLVM may still CSE
+    repeated calls."""
 
     def codegen(context, builder, signature, args):
-        fnty = ir.FunctionType(ir.DoubleType(), [ir.DoubleType()] * n_args)
+        fnty = ir.FunctionType(real(), [real()] * n_args)
         fn = cgutils.get_or_insert_function(builder.module, fnty, symbol)
         fn.attributes.add("nounwind")
         fn.attributes.add("readnone")
@@ -70,3 +72,10 @@ def libm_sin(typingctx, x):
 def libm_pow(typingctx, x, y):
     """C ``pow(x, y)``: what ``x ** y`` computes for NumPy/Python float64 scalars."""
     return types.float64(types.float64, types.float64), _call_double(_POW, 2)
+
+
+@intrinsic
+def libm_powf(typingctx, x, y):
+    """C ``powf(x, y)``: what ``x ** 2`` computes for a NumPy float32 scalar (not ``x * x``:
+    glibc's powf is not always correctly rounded)."""
+    return types.float32(types.float32, types.float32), _call_double(_POWF, 2, ir.FloatType)

@@ -18,7 +18,7 @@ import gymnasium as gym
 from gymnasium.envs.classic_control.acrobot import AcrobotEnv
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 
-from .tasks import TASKS
+from .tasks import TASKS, task_spec
 
 
 def _no_derived(env: Any) -> None:
@@ -96,10 +96,20 @@ def _numeric_attributes(env: Any) -> tuple[str, ...]:
     return tuple(sorted(names))
 
 
+def _twin_models() -> tuple[tuple[type, PhysicsModel], ...]:
+    """(env class, physics model) of every registered twin (importing the twin modules)."""
+    models = []
+    for spec in TASKS.values():
+        if spec.has_twin:
+            twin = spec.twin_impl
+            models.append((twin.env_class, twin.physics))
+    return tuple(models)
+
+
 def physics_model(env: Any) -> PhysicsModel:
-    """The ``PhysicsModel`` of an unwrapped env; for other envs than CartPole and
-    Acrobot, every public numeric attribute is adjustable and nothing is derived."""
-    for cls, model in _MODELS:
+    """The ``PhysicsModel`` of an unwrapped env: the one its twin declares; for other envs
+    every public numeric attribute is adjustable and nothing is derived."""
+    for cls, model in (*_MODELS, *_twin_models()):
         if isinstance(env, cls):
             return model
     return PhysicsModel(adjustable=_numeric_attributes(env))
@@ -200,24 +210,30 @@ class Variant(NamedTuple):
     switch_step: int
 
 
+# The named variants of every task, from the task registry (envs/tasks.py and any
+# conf/tasks/<task>.yaml), each switching at its task's default step.
 VARIANTS: Mapping[str, Mapping[str, Variant]] = MappingProxyType(
     {
-        "cartpole": MappingProxyType(
+        name: MappingProxyType(
             {
-                "gravity_2x": Variant(MappingProxyType({"gravity": 20.0}), 200),
-                "heavy_pole": Variant(MappingProxyType({"masspole": 1.0}), 200),
+                vname: Variant(MappingProxyType(dict(changes)), spec.default_switch_step)
+                for vname, changes in spec.variants.items()
             }
-        ),
-        "acrobot": MappingProxyType(
-            {"link2_mass_2x": Variant(MappingProxyType({"LINK_MASS_2": 2.0}), 50)}
-        ),
+        )
+        for name, spec in TASKS.items()
+        if spec.variants
     }
 )
 
 
+def variant_owners(variant: str) -> list[str]:
+    """The tasks that have a variant of this name."""
+    return [task for task, known in VARIANTS.items() if variant in known]
+
+
 def task_name(task: str) -> str | None:
-    """The registered task (``"cartpole"``/``"acrobot"``) ``task`` names, by task name
-    or gymnasium id; None for any other gymnasium id."""
+    """The registered task ``task`` names, by task name or gymnasium id; None for any
+    other gymnasium id."""
     if task in TASKS:
         return task
     for name, spec in TASKS.items():
@@ -246,8 +262,15 @@ def resolve_variant(
                     f"named variants exist only for tasks {sorted(VARIANTS)}, not {task!r}; "
                     "pass a dict of physics changes and a switch_step instead"
                 )
+            owners = [t for t in variant_owners(variant) if t != name]
+            belongs = (
+                f" ({variant!r} is a variant of task {' and '.join(map(repr, owners))})"
+                if owners
+                else ""
+            )
             raise ValueError(
-                f"unknown variant {variant!r} for task {name!r}; valid variants: {sorted(known)}"
+                f"unknown variant {variant!r} for task {name!r}{belongs}; "
+                f"valid variants: {sorted(known)}"
             )
         changes, default_step = known[variant]
     elif isinstance(variant, Mapping):
@@ -269,16 +292,24 @@ def make_env(
     """The real gymnasium env of ``task`` (a task name or any gymnasium id), wrapped in
     ``PhysicsSwitch`` when a variant is given.
 
-    CartPole-v1 and Acrobot-v1 come with their TimeLimit of ``TaskSpec.max_steps``
-    (500).  Without a variant ``switch_step`` is ignored.
+    A registered task comes with its TimeLimit of ``TaskSpec.max_steps``.  Without a
+    variant ``switch_step`` is ignored.  A task whose env needs a pip extra that is not
+    installed (LunarLander: ``morphoplast[box2d]``) says so.
     """
     resolved = resolve_variant(task, variant, switch_step)
     name = task_name(task)
-    if name is None:
-        env = gym.make(task)
-    else:
-        spec = TASKS[name]
-        env = gym.make(spec.gym_id, max_episode_steps=spec.max_steps)
+    try:
+        if name is None:
+            env = gym.make(task)
+        else:
+            spec = task_spec(name)
+            env = gym.make(spec.gym_id, max_episode_steps=spec.max_steps)
+    except gym.error.DependencyNotInstalled as exc:
+        extra = task_spec(name).extra if name is not None else None
+        hint = f"; install it with: pip install 'morphoplast[{extra}]'" if extra else ""
+        raise ValueError(
+            f"task {task!r} needs a package that is not installed ({exc}){hint}"
+        ) from None
     if resolved is None:
         return env
     try:

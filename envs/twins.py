@@ -21,8 +21,13 @@ in place, ``params`` a float64 vector from ``params_for``):
     cartpole_observe(state, out_f32)
     acrobot_step(state, action, params) -> terminated
     acrobot_observe(state, out_f32)          # not for the reset state, see below
-    env_step(code, ...), env_observe(code, ...), env_reward(code, terminated)
     physics_phase(step, switch_step) -> 1 or 2
+
+Both are registered as ``twin_base.Twin``s, so kernels reach them (and every other
+task's twin) through ``env_step(code, ...)``, ``env_observe(code, ...)`` and
+``env_reward(code, terminated, state)`` with ``code = TaskSpec.code``.  The Python side
+(``initial_states``, ``params_for``, ``variant_params``, ``rollout_actions``) serves
+every registered twin.
 
 The phase-2 vector is used from the 1-based ``switch_step``-th step on, as the
 ``PhysicsSwitch`` wrapper does.  Truncation is the caller's: TimeLimit sets it
@@ -35,12 +40,21 @@ from typing import NamedTuple
 import gymnasium as gym
 import numpy as np
 from gymnasium.envs.classic_control import utils as cc_utils
+from gymnasium.envs.classic_control.acrobot import AcrobotEnv
+from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from gymnasium.utils import seeding
 from numba import njit
 
 from ._libm import libm_cos, libm_pow, libm_sin
-from .physics import apply_changes, check_switch_step, resolve_variant
-from .tasks import ACROBOT, CARTPOLE, task_spec
+from .physics import (
+    ACROBOT_PHYSICS,
+    CARTPOLE_PHYSICS,
+    apply_changes,
+    check_switch_step,
+    resolve_variant,
+)
+from .tasks import task_spec
+from .twin_base import Twin, env_observe, env_reward, env_step, register_twin
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -299,31 +313,18 @@ def acrobot_observe(state, out):
     out[5] = np.float32(state[3])
 
 
-# --- task dispatch for kernels that serve both tasks ------------------------
+# --- registration ---------------------------------------------------------------
 
 
 @njit(**_JIT)
-def env_step(code, state, action, params):
-    """``cartpole_step`` or ``acrobot_step`` by ``TaskSpec.code``."""
-    if code == CARTPOLE:
-        return cartpole_step(state, action, params)
-    return acrobot_step(state, action, params)
+def cartpole_reward(state, terminated):
+    """1.0 on every step, the terminal one included."""
+    return 1.0
 
 
 @njit(**_JIT)
-def env_observe(code, state, out):
-    """``cartpole_observe`` or ``acrobot_observe`` by ``TaskSpec.code``."""
-    if code == CARTPOLE:
-        cartpole_observe(state, out)
-    else:
-        acrobot_observe(state, out)
-
-
-@njit(**_JIT)
-def env_reward(code, terminated):
-    """CartPole: 1.0 on every step, the terminal one included; Acrobot: -1.0, 0.0 when terminal."""
-    if code == CARTPOLE:
-        return 1.0
+def acrobot_reward(state, terminated):
+    """-1.0, 0.0 when terminal."""
     return 0.0 if terminated else -1.0
 
 
@@ -334,8 +335,6 @@ def physics_phase(step, switch_step):
 
 
 # --- Python side: parameters and initial states ------------------------------
-
-_PACK = {CARTPOLE: _cartpole_params, ACROBOT: _acrobot_params}
 
 
 def params_for(task: str, changes=None) -> np.ndarray:
@@ -354,10 +353,11 @@ def params_for(task: str, changes=None) -> np.ndarray:
 
 def _fresh_params(task: str, changes: tuple) -> np.ndarray:
     spec = task_spec(task)
+    twin = spec.twin_impl
     env = gym.make(spec.gym_id).unwrapped
     if changes:
         apply_changes(env, dict(changes))
-    return _PACK[spec.code](env)
+    return twin.params(env)
 
 
 # gym.make costs milliseconds; a campaign or sweep asks for the same few vectors
@@ -401,18 +401,61 @@ def _acrobot_reset(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return s.astype(np.float64), obs
 
 
-_RESET = {CARTPOLE: _cartpole_reset, ACROBOT: _acrobot_reset}
+class CartPoleTag(NamedTuple):
+    """Kernels' handle on the CartPole twin (``TaskSpec.code``)."""
+
+    code: int = 0
+
+
+class AcrobotTag(NamedTuple):
+    """Kernels' handle on the Acrobot twin (``TaskSpec.code``)."""
+
+    code: int = 1
+
+
+CARTPOLE_TWIN = register_twin(
+    Twin(
+        tag=CartPoleTag(),
+        env_class=CartPoleEnv,
+        physics=CARTPOLE_PHYSICS,
+        state_size=4,
+        step=cartpole_step,
+        observe=cartpole_observe,
+        reward=cartpole_reward,
+        reset=_cartpole_reset,
+        params=_cartpole_params,
+    )
+)
+ACROBOT_TWIN = register_twin(
+    Twin(
+        tag=AcrobotTag(),
+        env_class=AcrobotEnv,
+        physics=ACROBOT_PHYSICS,
+        state_size=4,
+        step=acrobot_step,
+        observe=acrobot_observe,
+        reward=acrobot_reward,
+        reset=_acrobot_reset,
+        params=_acrobot_params,
+    )
+)
+
+
+def twin_for(task: str) -> Twin:
+    """The registered twin of a task with one (imports its module)."""
+    return task_spec(task).twin_impl
 
 
 def initial_states(task: str, seeds) -> tuple[np.ndarray, np.ndarray]:
-    """Float64 (B, 4) states and float32 (B, obs_dim) observations after ``reset(seed=s)``."""
+    """Float64 (B, state_size) states and float32 (B, obs_dim) observations after
+    ``reset(seed=s)``."""
     spec = task_spec(task)
+    twin = spec.twin_impl
     seeds = [int(s) for s in np.atleast_1d(np.asarray(seeds))]
-    states = np.empty((len(seeds), 4), dtype=np.float64)
+    states = np.empty((len(seeds), twin.state_size), dtype=np.float64)
     obs = np.empty((len(seeds), spec.obs_dim), dtype=np.float32)
-    reset = _RESET[spec.code]
     for i, seed in enumerate(seeds):
-        states[i], obs[i] = reset(seed)
+        states[i], obs[i] = twin.reset(seed)
     return states, obs
 
 
@@ -438,7 +481,8 @@ def _rollout_kernel(
     code, states, first_obs, actions, params1, params2, switch_step, max_steps,
     observations, rewards, terminated, truncated, lengths,
 ):  # fmt: skip
-    n_episodes, n_steps = actions.shape
+    n_episodes = actions.shape[0]
+    n_steps = actions.shape[1]
     for b in range(n_episodes):
         state = states[b].copy()
         observations[b, 0] = first_obs[b]
@@ -447,7 +491,7 @@ def _rollout_kernel(
             params = params2[b] if physics_phase(step, switch_step) == 2 else params1[b]
             term = env_step(code, state, actions[b, t], params)
             env_observe(code, state, observations[b, step])
-            rewards[b, t] = env_reward(code, term)
+            rewards[b, t] = env_reward(code, term, state)
             terminated[b, t] = term
             truncated[b, t] = step >= max_steps  # TimeLimit
             lengths[b] = step
@@ -471,8 +515,10 @@ def rollout_actions(
 ) -> Rollout:
     """Run the twin from ``reset(seed=s)`` for each seed, taking the actions given.
 
-    ``action_sequences`` is (B, T) (or (T,) for all seeds); an episode stops at
-    termination, at truncation (``max_steps``) or after T actions.  ``params1`` /
+    ``action_sequences`` is (B, T) (or (T,) for all seeds) integers for a Discrete task,
+    (B, T, k) (or (T, k)) float32 actions for a Box task, passed to the twin as they are
+    (gymnasium clips them itself); an episode stops at termination, at truncation
+    (``max_steps``) or after T actions.  ``params1`` /
     ``params2`` are a vector or one per episode (B, P); ``params2`` applies from
     the 1-based ``switch_step`` on.  Defaults: no physics change.
     """
@@ -480,15 +526,22 @@ def rollout_actions(
     states, first_obs = initial_states(task, seeds)
     n_episodes = len(states)
     actions = np.asarray(action_sequences)
-    if actions.ndim == 1:
-        actions = np.broadcast_to(actions, (n_episodes, actions.size))
-    if actions.ndim != 2 or actions.shape[0] != n_episodes:
-        raise ValueError(f"action_sequences must be (B={n_episodes}, T), got {actions.shape}")
-    if not np.issubdtype(actions.dtype, np.integer) or (
-        actions.size and (actions.min() < 0 or actions.max() >= spec.n_actions)
-    ):
-        raise ValueError(f"actions must be integers in [0, {spec.n_actions})")
-    actions = np.ascontiguousarray(actions, dtype=np.int64)
+    per_step = (spec.n_actions,) if spec.continuous else ()
+    if actions.ndim == 1 + len(per_step):
+        actions = np.broadcast_to(actions, (n_episodes, *actions.shape))
+    if actions.ndim != 2 + len(per_step) or actions.shape[0] != n_episodes:
+        shape = ", ".join(["T", *map(str, per_step)])
+        raise ValueError(f"action_sequences must be (B={n_episodes}, {shape}), got {actions.shape}")
+    if spec.continuous:
+        if actions.shape[2] != spec.n_actions or not np.issubdtype(actions.dtype, np.floating):
+            raise ValueError(f"actions must be float32 vectors of size {spec.n_actions}")
+        actions = np.ascontiguousarray(actions, dtype=np.float32)
+    else:
+        if not np.issubdtype(actions.dtype, np.integer) or (
+            actions.size and (actions.min() < 0 or actions.max() >= spec.n_actions)
+        ):
+            raise ValueError(f"actions must be integers in [0, {spec.n_actions})")
+        actions = np.ascontiguousarray(actions, dtype=np.int64)
     if params1 is None:
         params1 = params_for(task)
     if params2 is None:

@@ -6,7 +6,8 @@ protocol, so they are run once and shared (the baseline costs one point, not one
 grid point). Backends: ``"compiled"`` (default) runs the lockstep kernel of
 :mod:`.rollout`; ``"scalar"`` its plain one-episode-at-a-time twin, which tests compare it
 with; ``"gym"`` the same episodes on the real gymnasium environments with the plain NumPy
-controller (the oracle; slow).
+controller (the oracle; slow). A task without a numba twin (LunarLander) always runs on
+the gymnasium path.
 """
 
 from __future__ import annotations
@@ -14,13 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import product
-from typing import Any
 
 import numpy as np
 
 from ..development.network import Network
-from ..envs.physics import make_env
+from ..envs.physics import make_env, resolve_variant
 from ..envs.tasks import TaskSpec, task_spec
+from ..envs.tasks import task_fitness as task_fitness
 from ..envs.twins import initial_states, variant_params
 from ..plasticity.rules import ALWAYS, get_rule, hebbian_decay, protocol_code
 from . import rollout as R
@@ -90,7 +91,10 @@ class Episodes:
         if not seeds or min(seeds) < 0:
             raise ValueError(f"seeds must be a non-empty list of non-negative integers: {seeds}")
         object.__setattr__(self, "seeds", seeds)
-        _ = self.physics  # resolve the variant now so a bad one fails early
+        if self.spec.has_twin:
+            _ = self.physics  # resolve the variant now so a bad one fails early
+        else:
+            resolve_variant(self.task, self.variant, self.switch_step)
 
     @property
     def spec(self) -> TaskSpec:
@@ -154,18 +158,25 @@ def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
         return np.where(den > 0, num / np.maximum(den, 1), 0.0)
 
 
-def task_fitness(task: str, mean_reward: Any) -> Any:
-    """CartPole mean/500; Acrobot clip(1 + mean/500, 0, 1); other tasks: the mean reward."""
-    name = task_spec(task).name
-    if name == "cartpole":
-        return np.asarray(mean_reward) / 500.0
-    if name == "acrobot":
-        return np.clip(1.0 + np.asarray(mean_reward) / 500.0, 0.0, 1.0)
-    return np.asarray(mean_reward)
-
-
 def is_evaluable(net: Network, spec: TaskSpec) -> bool:
     return net.n_neurons >= max(spec.min_neurons, spec.obs_dim, spec.n_actions)
+
+
+def check_network_fits(net: Network, spec: TaskSpec) -> None:
+    """A ValueError unless ``net`` has the task's inputs and enough outputs for its action
+    space (``morphoplast evaluate`` makes it an error line; the GA's too-small networks are
+    not evaluated and get fitness 0 instead, see ``is_evaluable``)."""
+    if net.outputs.size < spec.n_actions:
+        raise ValueError(
+            f"the network has {net.outputs.size} output neuron(s) ({net.n_neurons} neurons); "
+            f"task {spec.name!r} needs {spec.n_actions} for its action space "
+            f"{spec.action_space}"
+        )
+    if net.outputs.size != spec.n_actions or net.inputs.size != spec.obs_dim:
+        raise ValueError(
+            f"the network has {net.inputs.size} inputs / {net.outputs.size} outputs; "
+            f"task {spec.name!r} needs {spec.obs_dim} / {spec.n_actions}"
+        )
 
 
 def evaluate(
@@ -175,10 +186,13 @@ def evaluate(
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
     spec = episodes.spec
+    if not spec.has_twin:
+        backend = "gym"
     n_points, n_seeds = len(points), len(episodes.seeds)
     if not is_evaluable(net, spec):
         nan = np.full((n_points, n_seeds), np.nan)
         return Evaluation(points, episodes.seeds, nan, nan, nan, nan, nan, nan, evaluated=False)
+    check_network_fits(net, spec)
     frozen = points.frozen(episodes.rule)
     # one row per distinct effective setting: the frozen network, then each plastic point
     keys = [
@@ -217,10 +231,11 @@ def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True
     else:
         network = (plan,)
         kernel = R.rollout_points_scalar
+    act_low, act_high = spec.bounds_arrays
     kernel(
         rule, spec.code, *network, w0, net.inputs.astype(np.int64),
         net.outputs.astype(np.int64), net.thinking_steps, etas, decays, protocols, plastic,
-        states0, obs0, params1, params2, switch, spec.max_steps, stats,
+        states0, obs0, params1, params2, switch, spec.max_steps, act_low, act_high, stats,
     )  # fmt: skip
     return stats
 

@@ -2,7 +2,10 @@
 
 This is the reference's computation written out step by step (spec sections 3-5). It is
 the oracle the compiled rollout is tested against, and it runs any gymnasium task with a
-Box or Discrete observation space and a Discrete action space.
+Box or Discrete observation space and a Discrete or Box action space (EXTENSIONS.md E1:
+a Box of dimension k reads k outputs, ``action_i = low_i + (x_i + 1) / 2 * (high_i -
+low_i)`` in float64 from the float32 state, passed as a float32 array; Discrete: the
+first argmax). It is also the evaluator of tasks without a numba twin (LunarLander).
 """
 
 from __future__ import annotations
@@ -36,15 +39,43 @@ def observation_encoder(space: gym.Space):
     raise ValueError(f"observation space {space} is not Box or Discrete")
 
 
+def action_decoder(space: gym.Space):
+    """Output states (float32) -> the env's action: Discrete the first argmax (an int),
+    Box the E1 readout (a float32 array of the space's shape)."""
+    if isinstance(space, gym.spaces.Discrete):
+        start = int(space.start)
+        return lambda out: start + int(np.argmax(out))
+    if isinstance(space, gym.spaces.Box):
+        low = np.asarray(space.low, dtype=np.float64).ravel()
+        high = np.asarray(space.high, dtype=np.float64).ravel()
+        if not (np.isfinite(low).all() and np.isfinite(high).all()):
+            raise ValueError(f"action space {space} is unbounded; the readout needs bounds")
+        shape = space.shape
+
+        def readout(out):
+            value = low + (out.astype(np.float64) + 1.0) / 2.0 * (high - low)
+            return value.astype(np.float32).reshape(shape)
+
+        return readout
+    raise ValueError(f"action space {space} is not Box or Discrete")
+
+
+def _action_size(space: gym.Space) -> int:
+    if isinstance(space, gym.spaces.Discrete):
+        return int(space.n)
+    if isinstance(space, gym.spaces.Box):
+        return int(np.prod(space.shape))
+    raise ValueError(f"action space {space} is not Box or Discrete")
+
+
 def task_dims(env: gym.Env) -> tuple[int, int]:
-    """(input_dim, n_actions) of a gymnasium env the controller can drive."""
-    if not isinstance(env.action_space, gym.spaces.Discrete):
-        raise ValueError(f"action space {env.action_space} is not Discrete")
+    """(input_dim, number of outputs) of a gymnasium env the controller can drive."""
+    n_out = _action_size(env.action_space)
     space = env.observation_space
     if isinstance(space, gym.spaces.Box):
-        return int(np.prod(space.shape)), int(env.action_space.n)
+        return int(np.prod(space.shape)), n_out
     if isinstance(space, gym.spaces.Discrete):
-        return int(space.n), int(env.action_space.n)
+        return int(space.n), n_out
     raise ValueError(f"observation space {space} is not Box or Discrete")
 
 
@@ -62,6 +93,7 @@ def rollout_gym(
     check_numpy_matches_reference()  # once per process: is this NumPy the reference's?
     update = get_rule(rule).numpy
     encode = observation_encoder(env.observation_space)
+    decode = action_decoder(env.action_space)
     n, n_edges = net.n_neurons, net.n_edges
     sequential = uses_sequential_sum(n, n_edges)
     w0 = net.weight.astype(np.float32)
@@ -81,7 +113,7 @@ def rollout_gym(
             y = matvec_tanh_numpy(W, x, sequential)
             h += y[net.post] * x[net.pre]
             x = y
-        action = int(np.argmax(x[net.outputs]))
+        action = decode(x[net.outputs])
         obs, reward, terminated, truncated, info = env.step(action)
         in_phase2 = info.get("phase", 1) == 2
         out[TOTAL] += reward

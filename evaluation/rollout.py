@@ -16,6 +16,11 @@ Two kernels compute the same statistics:
   episodes cost nothing further and the blocks stay full. Frozen points (no
   plasticity) run as their own batch, without the Hebbian trace or the update.
 * ``rollout_points_scalar`` runs one episode at a time with the one-vector controller.
+
+Both reach the task only through ``envs.twin_base`` (``env_act``: action readout and
+step, ``env_observe``, ``env_reward``) with the task's twin tag ``code``: they are compiled
+once per task and know no task themselves. The action is the first argmax of the output
+states for a Discrete task, the E1 readout ``low + (x + 1) / 2 * (high - low)`` for a Box.
   It is the plain version the fast kernel is tested against (tests/test_evaluator.py
   checks both against the gymnasium oracle).
 
@@ -35,7 +40,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..envs.twins import env_observe, env_reward, env_step
+from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON
 from .controller import (
     LANES,
@@ -116,11 +121,14 @@ def first_argmax(x, outputs):
 @numba.njit(**_JIT)
 def rollout_points_scalar(
     rule, code, plan, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
-    plastic_points, states0, obs0, params1, params2, switch_step, max_steps, stats
+    plastic_points, states0, obs0, params1, params2, switch_step, max_steps, act_low,
+    act_high, stats
 ):
     """Fill ``stats[point, episode, :]`` for every pair, one episode after another.
 
-    plan: ``prepare_matvec`` of the network; w0: float32 weights in plan order.
+    plan: ``prepare_matvec`` of the network; w0: float32 weights in plan order; code: the
+    task's twin (``TaskSpec.code``); act_low / act_high: float64 bounds of a Box action
+    (``env_act`` reads the action off the output states).
     """
     n = plan.meta[1]
     n_edges = w0.size
@@ -132,6 +140,8 @@ def rollout_points_scalar(
     h = np.zeros(n_edges, dtype=F32)
     state = np.empty(states0.shape[1])
     obs = np.empty(obs0.shape[1], dtype=F32)
+    outs = np.empty(outputs.size, dtype=F32)
+    act = np.empty(outputs.size, dtype=F32)
     for i in range(etas.size):
         plastic = plastic_points[i]
         off_on = protocols[i] == OFF_ON
@@ -153,11 +163,14 @@ def rollout_points_scalar(
                 if plastic:
                     h[:] = 0.0
                 think(plan, w, x, y, thinking_steps, h, post, pre, plastic)
-                action = first_argmax(x, outputs)
+                for k in range(outputs.size):
+                    outs[k] = x[outputs[k]]
                 in_phase2 = t >= switch_step
-                terminated = env_step(code, state, action, params2 if in_phase2 else params1)
+                terminated = env_act(
+                    code, state, outs, act, act_low, act_high, params2 if in_phase2 else params1
+                )
                 env_observe(code, state, obs)
-                reward = env_reward(code, terminated)
+                reward = env_reward(code, terminated, state)
                 total += reward
                 length = t
                 if not in_phase2:
@@ -275,7 +288,8 @@ def _move_lane(
 @numba.njit(**_JIT)
 def _run_batch(
     rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
-    etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, stats
+    etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, act_low,
+    act_high, stats
 ):
     """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``."""
     n_seeds = states0.shape[0]
@@ -315,6 +329,8 @@ def _run_batch(
     states = np.empty((slots, states0.shape[1]))
     obs = np.empty((slots, obs0.shape[1]), dtype=F32)
     acc = np.zeros((slots, N_STATS))
+    outs = np.empty(outputs.size, dtype=F32)
+    act = np.empty(outputs.size, dtype=F32)
     for q in range(slots):
         episode = episode_ids[min(q, active - 1)]  # spare slots copy the last episode
         point, seed = divmod(episode, n_seeds)
@@ -356,13 +372,11 @@ def _run_batch(
         params = params2 if in_phase2 else params1
         for q in range(active):
             base = (q // LANES) * XB + q % LANES
-            best = 0
-            for k in range(1, outputs.size):  # first_argmax
-                if X[base + outputs[k] * LANES] > X[base + outputs[best] * LANES]:
-                    best = k
-            terminated = env_step(code, states[q], best, params)
+            for k in range(outputs.size):
+                outs[k] = X[base + outputs[k] * LANES]
+            terminated = env_act(code, states[q], outs, act, act_low, act_high, params)
             env_observe(code, states[q], obs[q])
-            reward = env_reward(code, terminated)
+            reward = env_reward(code, terminated, states[q])
             acc[q, TOTAL] += reward
             acc[q, LENGTH] = t
             if not in_phase2:
@@ -403,7 +417,8 @@ def _run_batch(
 @numba.njit(**_JIT)
 def rollout_points(
     rule, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
-    plastic_points, states0, obs0, params1, params2, switch_step, max_steps, stats
+    plastic_points, states0, obs0, params1, params2, switch_step, max_steps, act_low, act_high,
+    stats
 ):
     """Fill ``stats[point, episode, :]`` (see the module constants) for every pair.
 
@@ -428,7 +443,7 @@ def rollout_points(
         _run_batch(
             rule, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
             etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps,
-            stats
+            act_low, act_high, stats
         )
 
 

@@ -13,6 +13,11 @@ from dataclasses import dataclass
 TASK_PLASTICITY = {
     "cartpole": {"fixed": (-0.01, 0.01), "eta_range": (-0.5, 0.5), "eta_sigma": 0.05},
     "acrobot": {"fixed": (-0.001, 0.05), "eta_range": (-0.1, 0.1), "eta_sigma": 0.005},
+    # EXTENSIONS.md E1 tasks (no published values): CartPole's B point and C ranges
+    "mountaincar": {"fixed": (-0.01, 0.01), "eta_range": (-0.5, 0.5), "eta_sigma": 0.05},
+    "mountaincar_continuous": {"fixed": (-0.01, 0.01), "eta_range": (-0.5, 0.5), "eta_sigma": 0.05},
+    "pendulum": {"fixed": (-0.01, 0.01), "eta_range": (-0.5, 0.5), "eta_sigma": 0.05},
+    "lunarlander": {"fixed": (-0.01, 0.01), "eta_range": (-0.5, 0.5), "eta_sigma": 0.05},
 }
 DECAY_RANGE = (0.0, 0.1)
 DECAY_SIGMA = 0.005

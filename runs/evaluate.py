@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from ..development import GenomeError
 from ..envs.tasks import task_spec
-from ..evaluation.evaluator import Episodes, Points, evaluate
+from ..evaluation.evaluator import Episodes, Points, check_network_fits, evaluate
 from ..fileio import atomic_write
 from .develop import grow, limits_of
 from .errors import UsageError
@@ -122,6 +122,7 @@ def evaluate_command(cfg: DictConfig) -> int:
         for index, (line, record) in enumerate(progress):
             try:
                 net = grow(genome_of(record), spec, limits)
+                check_network_fits(net, spec)  # too few outputs for the action space
                 line_episodes, line_points = line_settings(record, episodes, points, cfg.protocol)
                 ev = evaluate(net, line_episodes, line_points)
             except (GenomeError, ValueError, TypeError) as exc:

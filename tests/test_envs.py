@@ -234,7 +234,7 @@ def test_terminal_step_at_the_time_limit():
 # --- initial states and parameters ---------------------------------------------
 
 
-@pytest.mark.parametrize("task", sorted(TASKS))
+@pytest.mark.parametrize("task", ["acrobot", "cartpole"])
 def test_initial_states_match_reset(task):
     seeds = [*range(300), 42_000_000, 2**31 - 1, 2**40 + 3]
     states, observations = initial_states(task, np.array(seeds))
@@ -249,10 +249,20 @@ def test_initial_states_match_reset(task):
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_task_spec_matches_gymnasium(task):
     spec = TASKS[task]
+    if spec.extra:
+        pytest.importorskip("Box2D", reason=f"needs morphoplast[{spec.extra}]")
     env = gym.make(spec.gym_id)
-    assert env.spec.max_episode_steps == spec.max_steps == 500
+    assert env.spec.max_episode_steps == spec.max_steps
+    if task in ("cartpole", "acrobot"):
+        assert spec.max_steps == 500
     assert env.observation_space.shape == (spec.obs_dim,)
-    assert env.action_space.n == spec.n_actions
+    if spec.continuous:
+        assert env.action_space.shape == (spec.n_actions,)
+        assert env.action_space.low.tolist() == list(spec.action_low)
+        assert env.action_space.high.tolist() == list(spec.action_high)
+    else:
+        assert env.action_space.n == spec.n_actions
+    assert spec.min_neurons == spec.obs_dim + spec.n_actions
 
 
 def test_params_follow_the_wrapper_registry():
@@ -412,8 +422,22 @@ def test_variant_registry_is_the_spec():
         ("cartpole", {"gravity": "strong"}, None, r"'gravity' needs a number"),
         ("cartpole", "heavy_pole", 0, r"switch_step must be an int >= 1"),
         ("cartpole", "heavy_pole", 2.5, r"switch_step must be an int >= 1"),
-        ("MountainCar-v0", "heavy_pole", None, r"named variants exist only for tasks"),
-        ("MountainCar-v0", {"force": 0.002}, None, r"needs an explicit switch_step"),
+        ("FrozenLake-v1", "heavy_pole", None, r"named variants exist only for tasks"),
+        ("FrozenLake-v1", {"nrow": 5}, None, r"needs an explicit switch_step"),
+        (
+            "mountaincar",
+            "heavy_pole",
+            None,
+            r"unknown variant 'heavy_pole' for task 'mountaincar' \('heavy_pole' is a variant "
+            r"of task 'cartpole'\).*force_half.*gravity_1_5x",
+        ),
+        (
+            "pendulum",
+            "gravity_1_5x",
+            0,
+            r"switch_step must be an int >= 1",
+        ),
+        ("lunarlander", "mass_2x", None, r"variant of task 'pendulum'.*valid variants: \[\]"),
         ("cartpole", 3, None, r"variant must be a name or a dict"),
     ],
 )

@@ -209,7 +209,7 @@ def test_task_fitness():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"task": "pendulum"}, "unknown task"),
+        ({"task": "walker"}, "unknown task"),
         ({"task": "cartpole", "variant": "moon_gravity"}, "unknown variant"),
         ({"task": "acrobot", "variant": "heavy_pole"}, "unknown variant"),
         ({"task": "cartpole", "seeds": ()}, "seeds"),
