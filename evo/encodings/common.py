@@ -1,0 +1,100 @@
+"""What the non-MorphoNAS GA loops share: statistics, checkpoints, result records."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from ...fileio import atomic_write_text
+
+
+@dataclass
+class EncodedIndividual:
+    """A final individual as ``runs/campaign.write_artifacts`` reads it (``to_dict``,
+    ``fitness.values``, ``result``)."""
+
+    encoding: str
+    genome: Any
+    eta: float
+    decay: float
+    result: dict
+    fitness: Any = field(default=None)
+
+    def __post_init__(self) -> None:
+        self.fitness = SimpleNamespace(values=(float(self.result["fitness"]),))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "encoding": self.encoding,
+            "genome": self.genome,
+            "eta": self.eta,
+            "decay": self.decay,
+        }
+
+
+def generation_stats(
+    generation: int,
+    results: list[dict],
+    etas: list[float],
+    decays: list[float],
+    n_evaluated: int,
+    seconds: float,
+    **extra: Any,
+) -> dict:
+    """The MorphoNAS GA's per-generation record (``evo/algorithm.generation_stats``), so
+    ``compare`` reads every encoding's runs alike; the best is the first of the best."""
+    fitness = np.array([r["fitness"] for r in results], dtype=np.float64)
+    b = int(np.argmax(fitness))
+    best = results[b]
+    eta, decay = np.array(etas, dtype=np.float64), np.array(decays, dtype=np.float64)
+    return {
+        "generation": generation,
+        "best_fitness": float(fitness[b]),
+        "mean_fitness": float(np.mean(fitness)),
+        "median_fitness": float(np.median(fitness)),
+        "std_fitness": float(np.std(fitness)),
+        "viable": int(np.count_nonzero(fitness > 0)),
+        "best_eta": float(eta[b]),
+        "best_decay": float(decay[b]),
+        "mean_eta": float(np.mean(eta)),
+        "std_eta": float(np.std(eta)),
+        "mean_decay": float(np.mean(decay)),
+        "std_decay": float(np.std(decay)),
+        "best_reward": float(best["mean_reward"] if best["evaluated"] else "nan"),
+        "best_neurons": int(best["n_neurons"]),
+        "best_edges": int(best["n_edges"]),
+        "evaluations": n_evaluated,
+        "eval_seconds": seconds,
+        **extra,
+    }
+
+
+def save_json_checkpoint(path: Path, data: dict) -> None:
+    """Atomic JSON checkpoint: written beside, then renamed over the old one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(data))
+
+
+def load_json_checkpoint(path: Path, fmt: str, identity: dict) -> dict | None:
+    """The checkpoint at ``path`` or None; refuses another format or another run."""
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(
+            f"checkpoint {path} is not valid JSON ({exc}); move it away to restart this run"
+        ) from None
+    if data.get("format") != fmt:
+        raise ValueError(f"{path} is not a {fmt} file")
+    if data.get("identity") != identity:
+        raise ValueError(
+            f"checkpoint {path} belongs to another run ({data.get('identity')}); "
+            "use another output directory"
+        )
+    return data
