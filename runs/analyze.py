@@ -15,6 +15,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from ..envs.tasks import task_spec
 from . import tracking
 from .analysis import TASK_STATS, analyze, load_sweep
 from .errors import UsageError
@@ -22,6 +23,22 @@ from .parts import read_manifest, read_parts
 
 # per task: (capture ceiling of the reward, lower bound of the top stratum), STATISTICS.md 5
 TASK_SCALE = {k: (v["ceiling"], v["top"]) for k, v in TASK_STATS.items()}
+
+
+def task_scale(task: str) -> dict:
+    """For a task without published analysis constants (TASK_STATS): capture ceiling, floor
+    and harm scale from its fitness scale (the rewards of fitness 1 and 0, and their
+    distance), the top stratum's bound and the strata bounds from the task registry."""
+    if task in TASK_STATS:
+        return {}
+    spec = task_spec(task)
+    return {
+        "ceiling": spec.fitness.high,
+        "floor": spec.fitness.low,
+        "top_threshold": spec.strata_bounds[-1],
+        "scale": spec.fitness.high - spec.fitness.low,
+        "strata_bounds": spec.strata_bounds,
+    }
 
 
 def sweep_dir(name_or_path: str) -> Path:
@@ -69,6 +86,7 @@ def analyze_sweeps(
         task=task,
         n_boot=n_boot,
         sources=sources or None,
+        **task_scale(task),
     )
     client = tracking.client_for(uri)
     exp_id = tracking.experiment_id(client, experiment)
