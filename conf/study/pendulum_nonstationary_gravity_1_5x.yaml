@@ -1,0 +1,11 @@
+# @package _global_
+# Non-stationary Pendulum (gravity_1_5x at step 100): non-weak networks, the 22-point grid.
+name: pendulum_nonstationary_gravity_1_5x
+task: pendulum
+filter:
+  strata: [low_mid, high_mid, near_perfect, perfect]
+grid:
+  eta: [-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2]
+  decay: [0.0, 0.01]
+variant: gravity_1_5x
+switch_steps: [100]

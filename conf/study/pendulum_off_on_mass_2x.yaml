@@ -1,0 +1,12 @@
+# @package _global_
+# OFF->ON on non-stationary Pendulum (mass_2x at step 100): plasticity only after the switch.
+name: pendulum_off_on_mass_2x
+task: pendulum
+filter:
+  strata: [low_mid, high_mid, near_perfect, perfect]
+grid:
+  eta: [-0.2, -0.1, -0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05, 0.1, 0.2]
+  decay: [0.0, 0.01]
+variant: mass_2x
+switch_steps: [100]
+protocol: off_on
