@@ -119,8 +119,14 @@ def analyze_sweeps(
 def analyze_command(cfg: DictConfig) -> int:
     names = cfg.sweep if OmegaConf.is_list(cfg.sweep) else [cfg.sweep]
     dirs = {Path(sweep_dir(str(n))).name: sweep_dir(str(n)) for n in names}
-    roles = OmegaConf.to_container(cfg.roles) or {}
-    pools = {k: Path(v) for k, v in (OmegaConf.to_container(cfg.pools) or {}).items()}
+    # null in the config (a dict there could not be overridden with roles={...})
+    roles = (OmegaConf.to_container(cfg.roles) if cfg.roles is not None else None) or {}
+    pools = {
+        k: Path(v)
+        for k, v in (
+            (OmegaConf.to_container(cfg.pools) if cfg.pools is not None else None) or {}
+        ).items()
+    }
     for role, value in roles.items():
         for name in value if isinstance(value, list) else [value]:
             if name not in dirs:

@@ -324,7 +324,7 @@ def competence_rates(developmental: pd.DataFrame, random: pd.DataFrame) -> pd.Da
     rows = []
     for name, pool in (("developmental", developmental), ("random", random)):
         s = pool["stratum"].astype(object)
-        valid = s.notna().to_numpy()
+        valid = s.notna().to_numpy().copy()
         if "valid" in pool.columns:
             valid &= pool["valid"].fillna(False).astype(bool).to_numpy()
         s = s[valid]

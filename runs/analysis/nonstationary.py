@@ -31,7 +31,7 @@ def _at_decay(p: pd.DataFrame, decay: float) -> pd.DataFrame:
 
 def disruption(frame: pd.DataFrame, max_steps: int = 500) -> pd.DataFrame:
     """How the switch disrupts the frozen networks, over the eta = 0 rows (both lambdas:
-    the duplicate rows change no statistic): ``n_networks``, ``phase1_mean`` /
+    the duplicate rows change no statistic): ``switch_step``, ``n_networks``, ``phase1_mean`` /
     ``phase2_mean`` (mean baseline phase rewards), ``phase1_share`` = phase1_mean / (switch
     - 1), ``phase2_share`` = phase2_mean / (max_steps - switch + 1), ``survival_rate``
     (share of rows with baseline phase-2 reward > 0) and ``phase2_std`` (POPULATION SD,
@@ -52,7 +52,8 @@ def disruption(frame: pd.DataFrame, max_steps: int = 500) -> pd.DataFrame:
     )
     t["phase1_share"] = t["phase1_mean"] / (t["switch_step"] - 1)
     t["phase2_share"] = t["phase2_mean"] / (max_steps - t["switch_step"] + 1)
-    cols = [*GROUP, "n_networks", "phase1_mean", "phase2_mean", "phase1_share", "phase2_share"]
+    cols = [*GROUP, "switch_step", "n_networks", "phase1_mean", "phase2_mean"]
+    cols += ["phase1_share", "phase2_share"]
     return _stratum_order(t[[*cols, "survival_rate", "phase2_std"]])
 
 

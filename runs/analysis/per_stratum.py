@@ -165,11 +165,16 @@ def best_fixed(
 
 
 def _percentile_boot(rng: np.random.Generator, values: np.ndarray, n_boot: int) -> np.ndarray:
-    """``n_boot`` means of resamples with replacement, one ``rng.choice`` each (the
-    published loop, so its stream of draws)."""
-    return np.array(
-        [rng.choice(values, size=len(values), replace=True).mean() for _ in range(n_boot)]
-    )
+    """``n_boot`` means of resamples with replacement: the draws of the published loop of
+    ``rng.choice(values, size=len(values), replace=True)`` (``choice`` draws
+    ``integers(0, n, size)``; batched here, the same stream: tested)."""
+    n = len(values)
+    out = np.empty(n_boot)
+    step = max(1, 65_536 // n)
+    for b0 in range(0, n_boot, step):
+        b1 = min(n_boot, b0 + step)
+        out[b0:b1] = values[rng.integers(0, n, size=(b1 - b0, n))].mean(axis=1)
+    return out
 
 
 def oracle_ci(
@@ -344,16 +349,22 @@ def _net_sums(codes: np.ndarray, x: np.ndarray, mask: np.ndarray, k: int) -> np.
 
 def _row_boot(rng: np.random.Generator, a: np.ndarray, h: np.ndarray, n_boot: int) -> np.ndarray:
     """Cohen's d of ``n_boot`` resamples: A rows and H rows each with replacement,
-    independently (networks ignored)."""
+    independently (networks ignored). Moments from sums of values shifted by their
+    group's mean (d and the variances are shift-invariant)."""
     out = np.empty(n_boot)
-    batch = max(1, int(4_000_000 // max(len(a), len(h))))
+    a0, h0 = a - a.mean(), h - h.mean()
+    na, nh = len(a), len(h)
+    batch = max(1, int(4_000_000 // max(na, nh)))
     for b0 in range(0, n_boot, batch):
         b1 = min(n_boot, b0 + batch)
-        xa = a[rng.integers(0, len(a), size=(b1 - b0, len(a)))]
-        xh = h[rng.integers(0, len(h), size=(b1 - b0, len(h)))]
-        va = xa.var(axis=1, ddof=1) if len(a) > 1 else np.zeros(b1 - b0)
-        vh = xh.var(axis=1, ddof=1) if len(h) > 1 else np.zeros(b1 - b0)
-        out[b0:b1] = _pooled_d(xa.mean(axis=1), va, len(a), xh.mean(axis=1), vh, len(h))
+        moments = []
+        for x, k in ((a0, na), (h0, nh)):
+            xs = x.take(rng.integers(0, k, size=(b1 - b0, k), dtype=np.int32))
+            s1 = xs.sum(axis=1)
+            ss = np.einsum("ij,ij->i", xs, xs) - s1 * s1 / k
+            moments.append((s1 / k, np.maximum(ss, 0.0) / (k - 1) if k > 1 else 0.0 * s1))
+        (ma, va), (mh, vh) = moments
+        out[b0:b1] = _pooled_d(ma + a.mean(), va, na, mh + h.mean(), vh, nh)
     return out
 
 
