@@ -46,3 +46,28 @@ artifact_root: mlartifacts
 progress: true
 compare: true              # write the compare report when the campaign ends
 compare_level: 0.75        # fitness level for "generations to reach"
+# Other encodings of the same controller (EXTENSIONS.md E3; README "Encodings"):
+encoding: morphonas        # morphonas | neat | hyperneat | direct
+neat:                      # neat and hyperneat (the CPPN evolves by these NEAT settings)
+  config: null             # a neat-python config file instead (checked against E3)
+  compatibility_threshold: 3.0
+  conn_add_prob: 0.5
+  conn_delete_prob: 0.2
+  node_add_prob: 0.2
+  node_delete_prob: 0.1
+  weight_mutate_rate: 0.8
+  weight_mutate_power: 0.5
+  weight_replace_rate: 0.1
+  initial_connection: full_direct
+  max_stagnation: 15
+  species_elitism: 2
+  elitism: 2
+  survival_threshold: 0.2
+  cppn_activations: tanh sin gauss sigmoid identity abs   # hyperneat only
+  threshold: 0.2           # hyperneat: an edge where |CPPN output| > threshold
+direct:                    # a fixed random topology (from the run seed), weights = genome
+  neurons: 20
+  density: 0.2
+  weight_max: 1.0
+  indpb: 0.1
+  sigma: 0.2

@@ -40,6 +40,8 @@ class RunSpec:
     shape: GenomeShape
     ga: GASettings
     operators: Operators
+    encoding: str = "morphonas"  # EXTENSIONS.md E3: morphonas | neat | hyperneat | direct
+    encoding_settings: dict | None = None  # evo/encodings/runner.encoding_settings
 
     @property
     def key(self) -> str:
@@ -64,6 +66,12 @@ class RunSpec:
         flat |= {f"ga.{k}": v for k, v in asdict(self.ga).items()}
         flat |= {f"operators.{k}": v for k, v in asdict(self.operators).items()}
         flat |= {f"plasticity.{k}": v for k, v in asdict(self.condition).items() if k != "name"}
+        flat["encoding"] = self.encoding
+        for section, values in (self.encoding_settings or {}).items():
+            if isinstance(values, dict):
+                flat |= {f"{section}.{k}": v for k, v in values.items()}
+            else:
+                flat[section] = values
         return flat
 
 
@@ -113,6 +121,15 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
         )
         ga = GASettings(**OmegaConf.to_container(cfg.ga))
         ops = Operators(**OmegaConf.to_container(cfg.operators))
+        from ..evo.encodings.runner import check_run, encoding_settings
+
+        encoding = str(cfg.get("encoding", "morphonas"))
+        enc_settings = encoding_settings(
+            encoding,
+            OmegaConf.to_container(cfg.neat) if "neat" in cfg else None,
+            OmegaConf.to_container(cfg.direct) if "direct" in cfg else None,
+            (genes["size_x"], genes["size_y"]),
+        )
         specs = []
         for name in conditions:
             condition = make_condition(name, task.name, **overrides.get(name, {}))
@@ -123,7 +140,12 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
                     f"the rule's domain; got decay {condition.decay}, "
                     f"decay_range {list(condition.decay_range)}"
                 )
-            specs += [RunSpec(cfg.name, condition, seed, fitness, shape, ga, ops) for seed in seeds]
+            if enc_settings is not None:
+                check_run(encoding, enc_settings, task.name, ga, condition)
+            specs += [
+                RunSpec(cfg.name, condition, seed, fitness, shape, ga, ops, encoding, enc_settings)
+                for seed in seeds
+            ]
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None
     if len({s.key for s in specs}) != len(specs):
@@ -177,7 +199,7 @@ def run_one(
         exp_id,
         spec.key,
         spec.name,
-        tags={"condition": spec.condition.name, "seed": str(spec.seed)},
+        tags={"condition": spec.condition.name, "seed": str(spec.seed), "encoding": spec.encoding},
     )
     run_id = run.info.run_id
     tracking.log_params(client, run_id, spec.params())
@@ -195,9 +217,17 @@ def run_one(
             logged.add(step)
         progress.generation(stats)
 
-    result = run_ga(
-        toolbox, spec.ga, spec.seed, evaluate_many, directory / "checkpoint.json", on_generation
-    )
+    if spec.encoding == "morphonas":
+        result = run_ga(
+            toolbox, spec.ga, spec.seed, evaluate_many, directory / "checkpoint.json", on_generation
+        )
+    else:
+        from ..evo.encodings.runner import run_encoded
+
+        result = run_encoded(
+            spec.encoding, spec.encoding_settings, spec.task, spec.condition, spec.ga,
+            spec.seed, executor, directory / "checkpoint.json", on_generation,
+        )  # fmt: skip
     for stats in result.history:  # generations finished before a kill, not yet logged
         if stats["generation"] not in logged:
             tracking.log_step_metrics(

@@ -1,0 +1,8 @@
+# @package _global_
+# Acrobot 20x20, encoding neat (EXTENSIONS.md E3): same controller, evaluator, fitness and A/B/C
+name: acrobot_neat
+encoding: neat
+task:
+  name: acrobot
+  size_x: 20
+  size_y: 20

@@ -1,0 +1,8 @@
+# @package _global_
+# CartPole 10x10, encoding direct (EXTENSIONS.md E3): same controller, evaluator, fitness and A/B/C
+name: cartpole_direct
+encoding: direct
+task:
+  name: cartpole
+  size_x: 10
+  size_y: 10
