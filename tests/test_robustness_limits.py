@@ -171,3 +171,12 @@ def test_genome_validation_is_unchanged_by_the_limits():
     """The limits bound development, not the genome domain: a big genome is a valid genome."""
     assert Genome.from_dict(HUGE_GRID.to_dict()) == HUGE_GRID
     assert Genome.from_dict(ENDLESS.to_dict()).max_growth_steps == 10**12
+
+
+def test_show_names_a_genome_over_the_limits(tmp_path, capsys):
+    src = _write(tmp_path / "in.jsonl", [HUGE_GRID])
+    out = tmp_path / "fig.png"
+    assert main(["show", f"input={src}", f"out={out}"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("morphoplast show: line 1: genome fields 'size_x' x 'size_y'")
+    assert not out.exists()
