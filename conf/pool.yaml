@@ -22,7 +22,8 @@ input: null           # a genome JSON/JSONL file to pool instead of sampling (e.
 control:              # the random-RNN control pool instead (spec section 6)
   enabled: false
   source_pool: outputs/pools/cartpole
-  per_network: 5
+  kind: uniform           # uniform (published: U(0.01, 1) weights, weakly connected) | matched (EXTENSIONS.md E4)
+  per_network: null       # null: 5 (uniform, published) or 10 (matched)
   seed: 7000000
 limits:                   # bounds on one genome's development (over one: an error before work)
   max_cells: 250000       # grid cells, size_x * size_y (memory)

@@ -169,6 +169,44 @@ def control_chunk(
     return rows
 
 
+def matched_chunk(
+    task: str,
+    per_network: int,
+    control_seed: int,
+    grid: tuple[int, int],
+    distribution: dict[str, Any],
+    sources: list[dict[str, Any]],
+) -> list[dict[str, Any]]:
+    """``per_network`` matched random RNNs (EXTENSIONS.md E4) per source network."""
+    from ..evo.encodings.matched_control import LengthDistribution, matched_connections
+
+    spec = task_spec(task)
+    dist = LengthDistribution.from_dict(distribution)
+    rows = []
+    for src in sources:
+        for k in range(per_network):
+            index = int(src["network_id"]) * per_network + k
+            seed = control_seed + index
+            conn = matched_connections(
+                int(src["n_neurons"]), int(src["n_edges"]), *grid, dist,
+                np.random.default_rng(seed),
+            )  # fmt: skip
+            net = controller_network(conn, spec.obs_dim, spec.n_actions)
+            edges = json.dumps(
+                [
+                    [int(s), int(t), float(w)]
+                    for s, t, w in zip(conn.source, conn.target, conn.weight, strict=True)
+                ]
+            )
+            rows.append(
+                pool_row(
+                    index, seed, net, task, list(src["baseline_seeds"]), edges=edges,
+                    source="matched", source_network=int(src["network_id"]),
+                )
+            )  # fmt: skip
+    return rows
+
+
 def import_chunk(
     task: str, records: list[dict[str, Any]], limits: DevelopmentLimits = DEFAULT_LIMITS
 ) -> list[dict[str, Any]]:
@@ -203,7 +241,7 @@ def network_of(row: dict[str, Any], task: str) -> Network:
 
     No development limits here: the pool developed this genome under its own."""
     spec = task_spec(task)
-    if row.get("genome"):
+    if isinstance(row.get("genome"), str) and row["genome"]:  # pandas 3 reads a null as NaN
         return _grow(Genome.from_dict(json.loads(row["genome"])), task, None)
     edges = json.loads(row["edges"])
     ids = list(range(1, int(row["n_neurons"]) + 1))
@@ -355,6 +393,15 @@ def _control_jobs(cfg: DictConfig, out: Path):
         source_dir, ["network_id", "n_neurons", "n_edges", "stratum", "baseline_seeds"]
     )
     sources = sources[sources.stratum != "weak"].sort_values("network_id")
+    kind = str(cfg.control.get("kind", "uniform"))
+    if kind not in ("uniform", "matched"):
+        raise ValueError(f"unknown control.kind {kind!r}; use uniform or matched")
+    per_network = cfg.control.per_network
+    per_network = (5 if kind == "uniform" else 10) if per_network is None else int(per_network)
+    if per_network < 1:
+        raise ValueError(f"control.per_network must be >= 1, got {per_network}")
+    if kind == "matched":
+        return _matched_jobs(cfg, out, source_dir, manifest, task, sources, per_network)
     # A graph with E < N - 1 edges cannot be weakly connected: no control can match it.
     unmatched = sources[sources.n_edges < sources.n_neurons - 1]
     if len(unmatched):
@@ -371,19 +418,54 @@ def _control_jobs(cfg: DictConfig, out: Path):
         "source": str(source_dir.resolve()),
         "source_fingerprint": manifest["fingerprint"],
         "task": task,
-        "per_network": int(cfg.control.per_network),
+        "per_network": per_network,
         "seed": int(cfg.control.seed),
     }
     writer = PartWriter(out, POOL_SCHEMA, settings)
     records = sources.to_dict("records")
-    size = max(1, int(cfg.chunk) // (10 * int(cfg.control.per_network)))
+    size = max(1, int(cfg.chunk) // (10 * per_network))
     jobs = [
         (
             control_chunk,
-            (task, int(cfg.control.per_network), int(cfg.control.seed), records[i : i + size]),
+            (task, per_network, int(cfg.control.seed), records[i : i + size]),
         )
         for i in range(0, len(records), size)
     ]
+    return writer, jobs
+
+
+def _matched_jobs(cfg, out, source_dir, manifest, task, sources, per_network):
+    """The matched control (EXTENSIONS.md E4): the length and weight distributions come
+    from the competent source networks, developed here (their grid positions)."""
+    from ..evo.encodings.matched_control import length_distribution
+
+    settings = manifest["settings"]
+    if "size_x" not in settings:
+        raise ValueError(f"{source_dir} does not record its grid (size_x, size_y)")
+    grid = (int(settings["size_x"]), int(settings["size_y"]))
+    if sources.empty:
+        raise ValueError(f"{source_dir} has no competent (non-weak) networks to match")
+    rows = read_parts(source_dir, ["network_id", "genome"]).set_index("network_id")
+    nets = [network_of({"genome": rows.loc[i, "genome"]}, task) for i in sources.network_id]
+    dist = length_distribution(nets)
+    manifest_settings = {
+        "kind": "control",
+        "control_kind": "matched",
+        "source": str(source_dir.resolve()),
+        "source_fingerprint": manifest["fingerprint"],
+        "task": task,
+        "grid": list(grid),
+        "per_network": per_network,
+        "seed": int(cfg.control.seed),
+    }
+    writer = PartWriter(out, POOL_SCHEMA, manifest_settings)
+    records = sources.to_dict("records")
+    size = max(1, int(cfg.chunk) // (10 * per_network))
+    jobs = [
+        (matched_chunk, (task, per_network, int(cfg.control.seed), grid, dist.to_dict(),
+                         records[i : i + size]))
+        for i in range(0, len(records), size)
+    ]  # fmt: skip
     return writer, jobs
 
 
