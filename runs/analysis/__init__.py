@@ -21,8 +21,10 @@ episode lengths of each network's oracle row and its baseline).
 ``pandas.read_parquet`` of a full 3.75M-row sweep materialises one Python object per list
 cell (> 10 GB). :func:`load_sweep` reads a sweep directory through pyarrow in batches
 straight into the prepared frame (about 2 GB peak, seconds); the statistics are the same
-(tested). On a synthetic 50,000-network x 75-point x 20-seed sweep: ``load_sweep`` ~6 s,
-``analyze`` (every per-sweep statistic, 1000 bootstrap resamples, figures) ~8 s.
+(tested). On a synthetic 50,000-network x 75-point sweep of per-row means: ``prepare`` ~8 s,
+``analyze`` with the defaults (10,000 resamples for the published oracle CIs, 1,000 for
+the network-cluster d CI; the row bootstrap of d is skipped above 60,000 rows) ~31 s
+including the figures, 2.4 GB peak.
 
 Definitions
 -----------

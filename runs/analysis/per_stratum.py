@@ -384,6 +384,7 @@ def cohens_d(
     seed: int = 0,
     ci: float = 0.95,
     max_rows: int = 60_000,
+    cluster_boot: int = 1_000,
 ) -> pd.DataFrame:
     """Anti-Hebbian (eta < 0) versus Hebbian (eta > 0) per (condition, stratum),
     STATISTICS.md 3. The units are ROWS (network x point), eta = 0 rows dropped.
@@ -396,7 +397,8 @@ def cohens_d(
     rows and the H rows independently; not computed, NaN, for a group of more than
     ``max_rows`` rows: the paper has no CI for MorphoNAS d), and two extra columns that
     are not the paper's: ``d_ci_low_networks`` / ``d_ci_high_networks`` (a network-cluster
-    bootstrap: a network's rows move together) and ``mw_p`` (Mann-Whitney U, two-sided).
+    bootstrap, ``min(n_boot, cluster_boot)`` resamples: a network's rows move together)
+    and ``mw_p`` (Mann-Whitney U, two-sided).
     """
     p = prepare(frame)
     p = p.loc[p["eta"] != 0, [*GROUP, "network_id", "eta", "gain"]]
@@ -413,16 +415,17 @@ def cohens_d(
             lo, hi = np.nanquantile(boot, [alpha, 1.0 - alpha])
         codes, nets = pd.factorize(g["network_id"])
         k = len(nets)
-        if k >= 2 and n_boot > 0 and np.isfinite(d):
+        n_cluster = min(n_boot, cluster_boot)
+        if k >= 2 and n_cluster > 0 and np.isfinite(d):
             x = gain - gain.mean()  # shift for precise sums of squares (d is shift-invariant)
             per_net = np.concatenate(
                 [_net_sums(codes, x, neg, k), _net_sums(codes, x, ~neg, k)], axis=1
             )  # (k, 6): count, sum, sum of squares per group
             rng = np.random.default_rng(seed)
-            boot = np.empty(n_boot)
+            boot = np.empty(n_cluster)
             batch = max(1, int(1_000_000 // k))
-            for b0 in range(0, n_boot, batch):
-                b1 = min(n_boot, b0 + batch)
+            for b0 in range(0, n_cluster, batch):
+                b1 = min(n_cluster, b0 + batch)
                 s = per_net[rng.integers(0, k, size=(b1 - b0, k))].sum(axis=1)
                 boot[b0:b1] = _d_from_sums(*s.T)
             if np.isfinite(boot).any():
