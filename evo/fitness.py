@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..development import Genome, grow_network
+from ..development.grow import DevelopmentLimitError
 from ..evaluation.evaluator import Episodes, Points, evaluate
 
 
@@ -43,7 +44,16 @@ def individual_fitness(task: FitnessTask, individual: dict[str, Any]) -> dict[st
     """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of one individual."""
     episodes = task.episodes()
     spec = episodes.spec
-    net = grow_network(Genome.from_dict(individual["genome"]), spec.obs_dim, spec.n_actions)
+    try:
+        net = grow_network(Genome.from_dict(individual["genome"]), spec.obs_dim, spec.n_actions)
+    except DevelopmentLimitError:  # a failed individual scores 0 (spec section 7)
+        return {
+            "fitness": 0.0,
+            "mean_reward": None,
+            "n_neurons": 0,
+            "n_edges": 0,
+            "evaluated": False,
+        }
     ev = evaluate(net, episodes, Points.one(individual["eta"], individual["decay"]))
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {

@@ -248,7 +248,7 @@ def test_ga_is_a_function_of_its_seed(tmp_path, ga_setup):
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("task.name=pendulum", "unknown task 'pendulum'"),
+        ("task.name=walker", "unknown task 'walker'"),
         ("ga.population=-5", "ga.population must be >= 2"),
         ("ga.elites=20", "ga.elites must be in"),
         ("conditions=[A,D]", "unknown condition 'D'"),

@@ -72,7 +72,7 @@ def test_develop_reads_the_gzip_free_golden_file_whole(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["task=pendulum"], "unknown task 'pendulum'"),
+        (["task=walker"], "unknown task 'walker'"),
         (["colour=red"], "Could not override 'colour'"),
         ([], "missing required option"),
     ],

@@ -180,3 +180,15 @@ def test_show_names_a_genome_over_the_limits(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("morphoplast show: line 1: genome fields 'size_x' x 'size_y'")
     assert not out.exists()
+
+
+def test_a_ga_individual_over_the_limits_scores_zero():
+    from morphoplast.evo.fitness import FitnessTask, individual_fitness
+
+    task = FitnessTask("cartpole")
+    result = individual_fitness(task, {"genome": HUGE_GRID.to_dict(), "eta": 0.0, "decay": 0.0})
+    assert result == {
+        "fitness": 0.0, "mean_reward": None, "n_neurons": 0, "n_edges": 0, "evaluated": False
+    }  # fmt: skip
+    good = individual_fitness(task, {"genome": GOOD.to_dict(), "eta": 0.0, "decay": 0.0})
+    assert good["n_neurons"] > 0
