@@ -598,11 +598,12 @@ def test_split_half_is_unavailable_on_means_only_data(tmp_path):
     f = means_frame(rows)
     s = A.split_half(f).iloc[0]
     assert not s.cv_available and math.isnan(s.cv_transfer) and math.isnan(s.cv_oracle_gain)
-    m = A.analyze({"imported": f}, tmp_path, n_boot=20, figures=False)
+    roles = {"unsolved": "imported"}
+    m = A.analyze({"imported": f}, tmp_path, n_boot=20, figures=False, roles=roles)
     assert "imported.high_mid.cv_transfer" not in m and m["imported.high_mid.oracle_gain"] == 5
-    assert (
-        "Unavailable: the sweep has no per-episode rewards." in (tmp_path / "report.md").read_text()
-    )
+    report = (tmp_path / "report.md").read_text()
+    assert "Unavailable: the sweep has no per-episode rewards." in report
+    assert "Unavailable: the sweep has no per-episode lengths" in report  # not a failure
 
 
 # ----------------------------------------------------------------------------- import
@@ -798,6 +799,9 @@ def test_small_nonstationary_sweeps_report_the_new_tables(tmp_path):
         "Notes: how the published numbers were computed",
     ):
         assert title in report, title
+    figures = {p.name for p in (tmp_path / "an" / "figures").glob("*.png")}
+    assert {"summary_ns.png", "off_on_retention.png", "adaptation_premium.png"} <= figures
+    assert {"phase2_ns.png", "transitions_st.png"} <= figures
     st = pd.read_csv(tmp_path / "an" / "tables" / "strata.csv")
     assert st["cv_available"].all() and st["cv_n_networks"].notna().all()
     prem = pd.read_csv(tmp_path / "an" / "tables" / "adaptation_premium.csv")

@@ -331,3 +331,82 @@ def transitions_figure(table: pd.DataFrame, path: str | Path, title: str | None 
         ax.set_title(kind.replace("_", " "))
     fig.suptitle(title or "Stratum transitions (η ≠ 0)")
     return _save(fig, path)
+
+
+def summary_figure(table: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
+    """Per stratum: (a) best fixed and oracle mean Δr with their 95% bootstrap CIs, (b) %
+    of networks improved by the oracle, (c) harm and severe-harm rates, (d) ceiling-
+    corrected capture. ``table``: :func:`analysis.stratum_table` rows of one condition."""
+    strata = _present(table["stratum"])
+    t = table.assign(stratum=table["stratum"].astype(str)).set_index("stratum").loc[strata]
+    x = np.arange(len(strata))
+    labels = [_label(s) for s in strata]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
+
+    def bars(ax, cols, names, colours, scale=1.0, err=None):
+        width = 0.8 / len(cols)
+        for k, (col, name, colour) in enumerate(zip(cols, names, colours, strict=True)):
+            v = scale * t[col].to_numpy(np.float64)
+            xs = x - 0.4 + width * (k + 0.5)
+            yerr = None
+            if err is not None and err[k] is not None:
+                lo, hi = (scale * t[c].to_numpy(np.float64) for c in err[k])
+                yerr = np.nan_to_num(np.abs([v - lo, hi - v]))
+            ax.bar(xs, np.nan_to_num(v), width, color=colour, label=name, yerr=yerr, capsize=3)
+        ax.set_xticks(x, labels, rotation=20, fontsize=8)
+        ax.legend(fontsize=7)
+
+    bars(
+        axes[0],
+        ["best_fixed_gain", "oracle_gain"],
+        ["best fixed", "oracle"],
+        ["tab:blue", "tab:red"],
+        err=[("fixed_ci_low", "fixed_ci_high"), ("oracle_ci_low", "oracle_ci_high")],
+    )
+    axes[0].axhline(0, color="black", lw=0.6)
+    axes[0].set_ylabel("mean Δr")
+    axes[0].set_title("(a) oracle and best fixed Δr (95% CI)")
+    bars(axes[1], ["frac_improved"], ["oracle > 0"], ["tab:red"], 100.0)
+    axes[1].set_ylabel("% of networks")
+    axes[1].set_title("(b) improved by the oracle")
+    bars(
+        axes[2],
+        ["harm_rate", "severe_harm_rate"],
+        ["Δ fitness < -0.01", "< -0.05"],
+        ["tab:orange", "tab:brown"],
+        100.0,
+    )
+    axes[2].set_ylabel("% of η ≠ 0 rows")
+    axes[2].set_title("(c) harm")
+    bars(axes[3], ["capture"], ["capture"], ["tab:green"], 100.0)
+    axes[3].set_ylabel("% of own headroom")
+    axes[3].set_title("(d) ceiling-corrected capture")
+    fig.suptitle(title or "Per-stratum summary")
+    return _save(fig, path)
+
+
+def retention_figure(table: pd.DataFrame, path: str | Path, title: str | None = None) -> Path:
+    """OFF->ON retention: per (variant, switch step) and stratum, the always-on and the
+    OFF->ON phase-2 oracle means, the retention printed above. ``table``:
+    :func:`analysis.off_on_retention`."""
+    groups = list(dict.fromkeys(zip(table["variant"], table["switch_step"], strict=True)))
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 4), squeeze=False)
+    for ax, (variant, switch) in zip(axes[0], groups, strict=True):
+        t = table[(table["variant"] == variant) & (table["switch_step"] == switch)]
+        strata = _present(t["stratum"])
+        t = t.assign(stratum=t["stratum"].astype(str)).set_index("stratum").loc[strata]
+        x = np.arange(len(strata))
+        al, oo = t["always_oracle"].to_numpy(float), t["off_on_oracle"].to_numpy(float)
+        ax.bar(x - 0.2, np.nan_to_num(al), 0.4, label="always on", color="tab:blue")
+        ax.bar(x + 0.2, np.nan_to_num(oo), 0.4, label="OFF→ON", color="tab:orange")
+        for xi, top, r in zip(x, np.fmax(al, oo), t["retention"].to_numpy(float), strict=True):
+            if np.isfinite(r):
+                ax.text(xi, np.nan_to_num(top), f"{100 * r:.0f}%", ha="center", va="bottom")
+        ax.axhline(0, color="black", lw=0.6)
+        ax.set_xticks(x, [_label(s) for s in strata], rotation=20, fontsize=8)
+        ax.set_ylabel("mean max phase-2 Δr")
+        ax.set_title(f"{variant}, switch {switch:g}")
+        ax.legend(fontsize=7)
+        ax.margins(y=0.15)
+    fig.suptitle(title or "OFF→ON retention")
+    return _save(fig, path)

@@ -703,6 +703,9 @@ def analyze(
                     )
                     report.append(link(path))
                 report.append(
+                    link(F.summary_figure(sub_st, fig_dir / f"summary_{tag}.png", f"{name} {cond}"))
+                )
+                report.append(
                     link(
                         F.cohens_d_figure(
                             sub_st, fig_dir / f"cohens_d_{tag}.png", title=f"{name} {cond}"
@@ -778,6 +781,13 @@ def analyze(
         report += [
             "## Weight change after the switch (phase 2 / phase 1 mean |Δw|, project statistic)",
             "",
+            "Over the episodes that reached phase 2"
+            + (
+                "; unavailable (---) for sweeps without per-episode lists."
+                if (dw["n_episodes"] == 0).any()
+                else "."
+            ),
+            "",
             markdown_table(
                 dw,
                 {
@@ -807,6 +817,8 @@ def analyze(
             markdown_table(ret, RETENTION_COLUMNS),
             "",
         ]
+        if figures and not ret.empty:
+            report += [link(F.retention_figure(ret, fig_dir / "off_on_retention.png")), ""]
     for n in role["dose_response"]:
         gains, rho = dose_response(prepared[n], max_steps=max_steps)
         keep("dose_response", n, gains)
@@ -864,6 +876,15 @@ def analyze(
                 "",
             ]
     for n in role["unsolved"]:
+        if not {"lengths", "baseline_lengths"} <= set(getattr(sweeps[n], "columns", ())):
+            report += [
+                f"## Unsolved fraction `{n}`",
+                "",
+                "Unavailable: the sweep has no per-episode lengths (an imported sweep of "
+                "per-row means, or a prepared frame).",
+                "",
+            ]
+            continue
         curves = unsolved_fraction(sweeps[n], max_steps, prepared[n])
         keep("unsolved", n, curves)
         at = curves[curves["t"].isin([max_steps * k // 5 for k in range(1, 6)])]
