@@ -17,19 +17,18 @@ experiments (one campaign per encoding, e.g. ``cartpole_10x10``, ``cartpole_neat
 * the final bests' neuron and edge counts (medians, IQR);
 * evolved eta (condition C): median, sign test (``compare.sign_test``).
 
-Command line: ``python -m morphoplast.runs.compare_encodings EXP [EXP ...] [--out DIR]
-[--level L] [--tracking-uri URI]``.
+Command line: ``morphoplast compare_encodings experiments=[cartpole_10x10,cartpole_neat,...]
+[out=DIR] [level=L] [tracking_uri=URI]``.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 from itertools import combinations
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from omegaconf import DictConfig
 
 from . import tracking
 from .compare import (
@@ -40,6 +39,7 @@ from .compare import (
     load_campaign,
     sign_test,
 )
+from .errors import UsageError
 
 
 def load_encodings(uri: str, experiments: list[str]) -> tuple[pd.DataFrame, dict]:
@@ -171,24 +171,11 @@ def compare_encodings(uri: str, experiments: list[str], out: Path, level: float 
     return report
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m morphoplast.runs.compare_encodings")
-    parser.add_argument("experiments", nargs="+", help="MLflow experiments (campaign names)")
-    parser.add_argument("--out", default=None)
-    parser.add_argument("--level", type=float, default=0.75)
-    parser.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
-    args = parser.parse_args(argv)
-    out = Path(args.out or Path("outputs") / "compare" / "encodings")
-    from .errors import UsageError
-
-    try:
-        report = compare_encodings(args.tracking_uri, args.experiments, out, args.level)
-    except UsageError as exc:
-        print(f"compare_encodings: {exc}", file=sys.stderr)
-        return 2
+def compare_encodings_command(cfg: DictConfig) -> int:
+    experiments = [str(e) for e in cfg.experiments]
+    if not experiments:
+        raise UsageError("experiments must list at least one campaign (MLflow experiment)")
+    out = Path(cfg.out) if cfg.out else Path("outputs") / "compare" / "encodings"
+    report = compare_encodings(cfg.tracking_uri, experiments, out, cfg.level)
     print(f"wrote {report}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,7 +7,6 @@ import pytest
 from mlflow.tracking import MlflowClient
 from morphoplast.runs import campaign as campaign_module
 from morphoplast.runs.cli import main
-from morphoplast.runs.compare_encodings import compare_encodings
 
 TINY = [
     "seeds=[1000]",
@@ -94,10 +93,12 @@ def test_campaign_of_each_encoding_into_mlflow(campaigns, preset):
 
 def test_compare_across_encodings(campaigns, tmp_path):
     uri = f"sqlite:///{campaigns / 'mlflow.db'}"
-    report = compare_encodings(
-        uri, ["cartpole_neat", "cartpole_hyperneat", "cartpole_direct"], tmp_path, level=0.2
+    experiments = "experiments=[cartpole_neat,cartpole_hyperneat,cartpole_direct]"
+    rc = main(
+        ["compare_encodings", experiments, f"tracking_uri={uri}", f"out={tmp_path}", "level=0.2"]
     )
-    text = report.read_text()
+    assert rc == 0
+    text = (tmp_path / "report.md").read_text()
     assert "Mann-Whitney" in text and "evaluations to level" in text
     import pandas as pd
 
