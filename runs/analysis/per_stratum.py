@@ -282,7 +282,6 @@ def split_half(
     for c in t.columns:
         if c.startswith("cv_") and c not in ("cv_available", "cv_n_networks"):
             t.loc[off, c] = np.nan
-    t.loc[off, ["cv_advantage"]] = np.nan
     return _stratum_order(t)
 
 
