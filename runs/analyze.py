@@ -13,11 +13,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from ..envs.tasks import task_spec
 from . import tracking
 from .analysis import TASK_STATS, analyze, load_sweep
+from .analysis.controls import competence_rates, controls_markdown, plasticity_benefit
 from .errors import UsageError
 from .parts import read_manifest, read_parts
 
@@ -78,16 +80,21 @@ def analyze_sweeps(
                 f"({imported['format']}, sha256 {imported['sha256'][:12]}...)"
             )
     pool_frames = {role: read_parts(p) for role, p in (pools or {}).items()}
+    roles = dict(roles or {})
+    control_sweeps = _names(roles.pop("controls", None))
+    paired = {k: v for k, v in pool_frames.items() if k in ("developmental", "random")}
     metrics = analyze(
         frames,
         out,
-        pools=pool_frames or None,
+        pools=paired or None,
         roles=roles or None,
         task=task,
         n_boot=n_boot,
         sources=sources or None,
         **task_scale(task),
     )
+    if len(pool_frames) > 2 or control_sweeps:
+        metrics |= controls_section(pool_frames, {n: dirs[n] for n in control_sweeps}, out, n_boot)
     client = tracking.client_for(uri)
     exp_id = tracking.experiment_id(client, experiment)
     key = "analysis/" + "+".join(f"{n}:{manifests[n]['fingerprint'][:8]}" for n in sorted(dirs))
@@ -113,6 +120,38 @@ def analyze_sweeps(
     print(
         f"analysis of {', '.join(sorted(dirs))}: {len(metrics)} metrics; report {out / 'report.md'}"
     )
+    return metrics
+
+
+def _names(value) -> list[str]:
+    return [] if value is None else [value] if isinstance(value, str) else list(value)
+
+
+def controls_section(pools: dict, sweeps: dict[str, Path], out: Path, n_boot: int) -> dict:
+    """MorphoNAS vs the uniform and matched random-RNN controls (EXTENSIONS.md E4):
+    competence rates of ``pools`` and plasticity benefit of ``sweeps`` (roles.controls,
+    the MorphoNAS sweep first) with 95% intervals, appended to the report."""
+    rates = competence_rates(pools) if len(pools) >= 2 else None
+    benefit = None
+    if sweeps:
+        benefit = plasticity_benefit(
+            {n: pd.read_parquet(d) for n, d in sweeps.items()}, n_boot=n_boot
+        )
+    tables = out / "tables"
+    tables.mkdir(parents=True, exist_ok=True)
+    metrics = {}
+    if rates is not None:
+        rates.to_csv(tables / "control_competence.csv", index=False)
+        metrics |= {f"controls.{r.pool}.competence": r.rate for r in rates.itertuples()}
+    if benefit is not None:
+        benefit.to_csv(tables / "control_benefit.csv", index=False)
+        metrics |= {
+            f"controls.{r.sweep}.{r.subset}.mean_gain": r.mean_gain
+            for r in benefit.itertuples()
+            if "mean_gain" in benefit.columns and pd.notna(r.mean_gain)
+        }
+    report = out / "report.md"
+    report.write_text(report.read_text() + "\n" + controls_markdown(rates, benefit))
     return metrics
 
 

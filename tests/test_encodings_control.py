@@ -111,3 +111,19 @@ def test_analysis_of_controls(pools, tmp_path):
     assert (full.ci_low <= full.mean_gain + 1e-12).all()
     text = controls_markdown(rates, benefit)
     assert "Wilson" in text and "matched" in text
+    # the same through `morphoplast analyze`: pools in order, roles.controls the sweeps
+    sweep_dirs = [tmp_path / f"sweep_{k}" for k in ("morphonas", "uniform", "matched")]
+    names = ",".join(d.name for d in sweep_dirs)
+    pools_arg = ",".join(f"{k}:{pools[k]}" for k in ("morphonas", "uniform", "matched"))
+    pools_arg = pools_arg.replace("morphonas:", "developmental:").replace("uniform:", "random:")
+    out = tmp_path / "analysis"
+    assert main(["analyze", f"sweep=[{','.join(map(str, sweep_dirs))}]",
+                 f"pools={{{pools_arg}}}", f"roles={{controls:[{names}]}}", f"out={out}",
+                 "n_boot=200", f"tracking_uri=sqlite:///{tmp_path}/m.db"]) == 0  # fmt: skip
+    report = (out / "report.md").read_text()
+    assert "MorphoNAS vs random-RNN controls" in report
+    competence = pd.read_csv(out / "tables" / "control_competence.csv")
+    assert list(competence.pool) == ["developmental", "random", "matched"]
+    assert list(competence.rate) == pytest.approx(list(rates.rate))
+    gains = pd.read_csv(out / "tables" / "control_benefit.csv")
+    assert list(gains[gains.subset == "all"].sweep) == names.split(",")
