@@ -27,9 +27,15 @@ COMMANDS = {
     "evaluate": ("evaluate", "evaluate_command", "evaluate genomes on a task (JSONL)"),
     "campaign": ("campaign", "campaign_command", "run a GA campaign (conditions x seeds)"),
     "compare": ("compare", "compare_command", "compare a campaign's conditions (report)"),
+    "compare_encodings": (
+        "compare_encodings",
+        "compare_encodings_command",
+        "compare campaigns of different encodings (report)",
+    ),
     "pool": ("pool", "pool_command", "sample, develop and stratify a network pool"),
     "sweep": ("sweep", "sweep_command", "evaluate a pool over a plasticity grid"),
     "analyze": ("analyze", "analyze_command", "statistics and figures of a sweep"),
+    "reproduce": ("reproduce", "reproduce_command", "the paper's whole programme and report"),
 }
 
 
