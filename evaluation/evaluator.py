@@ -23,7 +23,14 @@ from ..envs.physics import make_env, resolve_variant
 from ..envs.tasks import TaskSpec, task_spec
 from ..envs.tasks import task_fitness as task_fitness
 from ..envs.twins import initial_states, variant_params
-from ..plasticity.rules import ALWAYS, get_rule, hebbian_decay, protocol_code
+from ..plasticity.rules import (
+    ALWAYS,
+    get_rule,
+    hebbian_decay,
+    protocol_code,
+    rule_values,
+    runnable_rule,
+)
 from . import rollout as R
 from .controller import prepare_lanes, prepare_matvec
 
@@ -32,11 +39,14 @@ DEFAULT_SEEDS = tuple(range(42, 62))
 
 @dataclass(frozen=True)
 class Points:
-    """P plasticity settings: eta, lambda (``decay``) and protocol code per point."""
+    """P plasticity settings: eta, lambda (``decay``) and protocol code per point, and
+    the rule's named parameters (``params``: name -> P values; a rule's defaults fill the
+    ones not given; see ``plasticity.rules.rule_values``)."""
 
     eta: np.ndarray
     decay: np.ndarray
     protocol: np.ndarray
+    params: dict | None = None
 
     def __post_init__(self) -> None:
         eta = np.atleast_1d(np.asarray(self.eta, dtype=np.float64))
@@ -49,15 +59,33 @@ class Points:
         object.__setattr__(self, "eta", eta)
         object.__setattr__(self, "decay", decay)
         object.__setattr__(self, "protocol", protocol)
+        params = {}
+        for key, v in dict(self.params or {}).items():
+            try:
+                v = np.asarray(v, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"parameter {key!r} must be numbers, got {v!r}") from None
+            v = np.broadcast_to(v, eta.shape).copy() if v.ndim == 0 else v
+            if v.shape != eta.shape:
+                raise ValueError(f"parameter {key!r} has shape {v.shape}, eta {eta.shape}")
+            if np.isnan(v).any() or (key != "w_max" and not np.isfinite(v).all()):
+                raise ValueError(f"parameter {key!r} must be finite, got {v.tolist()}")
+            params[str(key)] = v
+        object.__setattr__(self, "params", params)
 
     @classmethod
-    def grid(cls, etas, decays, protocol: str = "always") -> Points:
-        """The eta x decay product, eta-major (the published grid order)."""
-        pairs = list(product([float(e) for e in etas], [float(d) for d in decays]))
-        if not pairs:
-            raise ValueError("a grid needs at least one eta and one decay value")
-        eta, decay = zip(*pairs, strict=True)
-        return cls(np.array(eta), np.array(decay), protocol_code(protocol))
+    def grid(cls, etas, decays, protocol: str = "always", params: dict | None = None) -> Points:
+        """The eta x decay (x each named parameter, in the order given) product,
+        eta-major (the published grid order when there are no named parameters)."""
+        names = list(params or {})
+        axes = [[float(e) for e in etas], [float(d) for d in decays]]
+        axes += [[float(v) for v in np.atleast_1d(params[k])] for k in names]
+        rows = list(product(*axes))
+        if not rows:
+            raise ValueError("a grid needs at least one value of every parameter")
+        cols = list(zip(*rows, strict=True))
+        extra = {k: np.array(cols[2 + i]) for i, k in enumerate(names)}
+        return cls(np.array(cols[0]), np.array(cols[1]), protocol_code(protocol), extra)
 
     @classmethod
     def one(cls, eta: float = 0.0, decay: float = 0.0, protocol: str = "always") -> Points:
@@ -67,10 +95,18 @@ class Points:
         return self.eta.size
 
     def frozen(self, rule: str = "hebbian_decay") -> np.ndarray:
-        """Which points are the frozen network (eta = 0 and the rule leaves p at 0)."""
+        """Which points are the frozen network (eta = 0, the rule leaves p at 0 and no
+        finite ``w_max`` clips the developed weights)."""
         if not get_rule(rule).frozen_at_zero_eta:
             return np.zeros(len(self), dtype=bool)
-        return self.eta == 0.0
+        frozen = self.eta == 0.0
+        if "w_max" in self.params:
+            frozen &= ~np.isfinite(self.params["w_max"])
+        return frozen
+
+    def rule_values(self, rule: str) -> dict[str, np.ndarray]:
+        """Every named parameter of ``rule`` per point (defaults filled; validated)."""
+        return rule_values(rule, self.params, len(self))
 
 
 @dataclass(frozen=True)
@@ -193,6 +229,10 @@ def evaluate(
         nan = np.full((n_points, n_seeds), np.nan)
         return Evaluation(points, episodes.seeds, nan, nan, nan, nan, nan, nan, evaluated=False)
     check_network_fits(net, spec)
+    values = points.rule_values(episodes.rule)
+    rule = runnable_rule(episodes.rule, values)
+    if rule.general:
+        return _evaluate_general(net, episodes, points, rule, values, backend)
     frozen = points.frozen(episodes.rule)
     # one row per distinct effective setting: the frozen network, then each plastic point
     keys = [
@@ -212,6 +252,117 @@ def evaluate(
         lengths=stats[..., R.LENGTH], phase1_lengths=stats[..., R.PHASE1_LENGTH],
         dw1_sum=stats[..., R.DW1], dw2_sum=stats[..., R.DW2],
     )  # fmt: skip
+
+
+def modulatory_neuron(net: Network) -> int:
+    """State index of the modulatory neuron (E2): the hidden neuron (neither input nor
+    output) of largest in-degree, ties -> lowest id; -1 when there is none."""
+    hidden = np.ones(net.n_neurons, dtype=bool)
+    hidden[net.inputs] = False
+    hidden[net.outputs] = False
+    if not hidden.any():
+        return -1
+    degree = np.bincount(net.post, minlength=net.n_neurons)
+    degree = np.where(hidden, degree, -1)
+    return int(np.argmax(degree))  # first maximum = lowest state index = lowest id
+
+
+def edge_tags(net: Network, rule) -> np.ndarray:
+    """Per edge (network order) the dominant morphogen of its source neuron; a rule that
+    reads it needs a network that carries ``dominant`` (from development)."""
+    dominant = getattr(net, "dominant", None)
+    if dominant is None:
+        if rule.name == "morphogen_signed":
+            raise ValueError(
+                "rule 'morphogen_signed' needs each neuron's dominant morphogen: develop the "
+                "network from a genome (or a develop record that has 'dominant')"
+            )
+        return np.zeros(net.n_edges, dtype=np.int64)
+    return np.asarray(dominant, dtype=np.int64)[net.pre]
+
+
+def _evaluate_general(net, episodes, points, rule, values, backend) -> Evaluation:
+    """``evaluate`` for a rule with named parameters (frozen points shared as usual)."""
+    names = rule.params
+    theta_all = np.column_stack([values[k] for k in names]) if names else np.zeros((len(points), 0))
+    frozen = points.frozen(episodes.rule)
+    keys = [
+        None if f else (e, d, int(pr), tuple(th.tolist()))
+        for f, e, d, pr, th in zip(
+            frozen, points.eta, points.decay, points.protocol, theta_all, strict=True
+        )
+    ]
+    unique = list(dict.fromkeys(keys))
+    row_of = np.array([unique.index(k) for k in keys])
+    defaults = np.array(rule.defaults, dtype=np.float64)
+    etas = np.array([0.0 if k is None else k[0] for k in unique])
+    decays = np.array([0.0 if k is None else k[1] for k in unique])
+    protocols = np.array([ALWAYS if k is None else k[2] for k in unique], dtype=np.int64)
+    plastic = np.array([k is not None for k in unique])
+    theta = np.array([defaults if k is None else k[3] for k in unique], dtype=np.float64)
+    theta = theta.reshape(len(unique), len(names))
+    tags = edge_tags(net, rule)
+    if backend == "scalar":
+        raise ValueError(
+            f"rule {rule.name!r}: the 'scalar' backend runs the 5-argument rules only; use "
+            "'compiled' or 'gym'"
+        )
+    run = _run_general_compiled if backend == "compiled" else _run_general_gym
+    stats = run(net, episodes, rule, etas, decays, protocols, plastic, theta, tags)[row_of]
+    return Evaluation(
+        points, episodes.seeds,
+        rewards=stats[..., R.TOTAL], phase1_rewards=stats[..., R.PHASE1],
+        lengths=stats[..., R.LENGTH], phase1_lengths=stats[..., R.PHASE1_LENGTH],
+        dw1_sum=stats[..., R.DW1], dw2_sum=stats[..., R.DW2],
+    )  # fmt: skip
+
+
+def _split_theta(rule, theta):
+    """(theta without w_max, w_max per point, column of the reward-mean rate or -1)."""
+    names = list(rule.params)
+    iw = names.index("w_max")
+    wmax = np.ascontiguousarray(theta[:, iw])
+    beta = -1 if rule.reward_beta is None else names.index(rule.reward_beta)
+    return np.ascontiguousarray(theta), wmax, beta
+
+
+def _run_general_compiled(net, episodes, rule, etas, decays, protocols, plastic, theta, tags):
+    from .rollout_rules import rollout_points_general
+
+    spec = episodes.spec
+    plan = prepare_matvec(net.n_neurons, net.post, net.pre)
+    w0 = np.ascontiguousarray(net.weight.astype(np.float32)[plan.edge_order])
+    plan_tags = np.ascontiguousarray(tags[plan.edge_order])
+    states0, obs0 = episodes.starts
+    params1, params2, switch = episodes.physics
+    stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
+    theta, wmax, beta = _split_theta(rule, theta)
+    prog = prepare_lanes(plan)
+    act_low, act_high = spec.bounds_arrays
+    rollout_points_general(
+        rule.kernel, spec.code, prog.meta, prog.ops, prog.edges, w0,
+        net.inputs.astype(np.int64), net.outputs.astype(np.int64), net.thinking_steps, etas,
+        decays, protocols, plastic, theta, wmax, beta, modulatory_neuron(net), plan_tags,
+        states0, obs0, params1, params2, switch, spec.max_steps, act_low, act_high, stats,
+    )  # fmt: skip
+    return stats
+
+
+def _run_general_gym(net, episodes, rule, etas, decays, protocols, plastic, theta, tags):
+    from .oracle import rollout_gym_general
+
+    env = make_env(episodes.task, episodes.variant, episodes.switch_step)
+    stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
+    try:
+        for i in range(etas.size):
+            for s, seed in enumerate(episodes.seeds):
+                stats[i, s] = rollout_gym_general(
+                    net, env, rule, etas[i], decays[i], protocols[i], theta[i], seed,
+                    plastic[i], tags
+                )  # fmt: skip
+    finally:
+        env.close()
+    return stats
 
 
 def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True):

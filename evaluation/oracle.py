@@ -156,3 +156,87 @@ def evaluate_on_env(
                 rule,
             )
     return stats
+
+
+def rollout_gym_general(
+    net: Network,
+    env: gym.Env,
+    rule,
+    eta: float,
+    decay: float,
+    protocol: int,
+    theta: np.ndarray,
+    seed: int,
+    plastic: bool = True,
+    tags: np.ndarray | None = None,
+) -> np.ndarray:
+    """``rollout_gym`` for a rule with named parameters (``plasticity.rules`` general
+    signature, its NumPy version): theta the point's parameters in the rule's order
+    (w_max included), tags per edge the dominant morphogen of its source."""
+    from .evaluator import modulatory_neuron
+
+    check_numpy_matches_reference()
+    names = list(rule.params)
+    w_max = float(theta[names.index("w_max")])
+    beta = None if rule.reward_beta is None else float(theta[names.index(rule.reward_beta)])
+    mod = modulatory_neuron(net)
+    encode = observation_encoder(env.observation_space)
+    decode = action_decoder(env.action_space)
+    n, n_edges = net.n_neurons, net.n_edges
+    T = net.thinking_steps
+    tags = np.zeros(n_edges, dtype=np.int64) if tags is None else np.asarray(tags, np.int64)
+    sequential = uses_sequential_sum(n, n_edges)
+    w0 = net.weight.astype(np.float32)
+    w = w0.copy()
+    p = np.zeros(n_edges, dtype=np.float32)
+    elig = np.zeros(n_edges, dtype=np.float32)
+    x = np.zeros(n, dtype=np.float32)
+    rbar = 0.0
+    trace = plastic and n_edges > 0
+    out = np.zeros(N_STATS)
+    obs, _ = env.reset(seed=seed)
+    t = 0
+    while True:
+        t += 1
+        x[net.inputs] = encode(obs)
+        W = dense_weights(n, net.post, net.pre, w)
+        h = np.zeros(n_edges, dtype=np.float32)
+        sa = np.zeros(n, dtype=np.float32)
+        sb = np.zeros(n, dtype=np.float32)
+        sq = np.zeros(n, dtype=np.float32)
+        for _ in range(T):
+            y = matvec_tanh_numpy(W, x, sequential)
+            h += y[net.post] * x[net.pre]
+            sa += x
+            sb += y
+            sq += y * y
+            x = y
+        action = decode(x[net.outputs])
+        obs, reward, terminated, truncated, info = env.step(action)
+        in_phase2 = info.get("phase", 1) == 2
+        out[TOTAL] += reward
+        out[LENGTH] = t
+        if not in_phase2:
+            out[PHASE1] += reward
+            out[PHASE1_LENGTH] = t
+        if trace:
+            mr = float(reward) - rbar
+            mn = float(x[mod]) if mod >= 0 else 1.0
+            p_new, elig = rule.numpy(
+                p, elig, h, sa[net.pre], sb[net.post], sq[net.post], w, w0, T, eta, decay,
+                theta, tags, mr, mn,
+            )  # fmt: skip
+            if np.isfinite(w_max):
+                c = np.float32(w_max)
+                wc = w0 + p_new
+                p_new = np.where(wc > c, c - w0, np.where(wc < -c, -c - w0, p_new))
+                p_new = p_new.astype(np.float32)
+            if in_phase2 or protocol != OFF_ON:
+                delta = p_new - p
+                w = w + delta
+                p = p_new
+                out[DW2 if in_phase2 else DW1] += float(np.abs(delta).astype(np.float64).mean())
+            if beta is not None:
+                rbar = rbar + beta * (float(reward) - rbar)
+        if terminated or truncated:
+            return out

@@ -60,6 +60,18 @@ class Rule:
     kernel: Any  # numba dispatcher: (p, h, w0, eta, lam) -> p_new, float32
     numpy: Any  # the plain NumPy version over arrays, same signature
     frozen_at_zero_eta: bool = True
+    general: bool = False  # the general signature (named parameters, see below)
+    params: tuple[str, ...] = ()  # named parameters beyond eta and lambda, theta's order
+    defaults: tuple[float, ...] = ()
+    reward_beta: str | None = None  # the parameter of the running reward mean, if any
+    check: Any = None  # check(values: dict name -> array) raises on refused values
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Every parameter a grid point may set: eta, lambda and the named ones (the
+        published rule also takes ``w_max``)."""
+        extra = ("w_max",) if self.name == "hebbian_decay" and not self.general else ()
+        return ("eta", "lambda") + self.params + extra
 
 
 RULES: dict[str, Rule] = {}
@@ -93,6 +105,51 @@ def get_rule(name: str) -> Rule:
         ) from None
 
 
+def rule_values(name: str, given: dict | None, n: int) -> dict[str, np.ndarray]:
+    """The named parameters of rule ``name`` for n points: ``given`` (name -> scalar or n
+    values) over the defaults, as float64 arrays. An unknown rule lists the known ones, a
+    parameter the rule does not have is named, and NaN or infinite values (w_max may be
+    inf) are refused, all before any work."""
+    rule = get_rule(name)
+    given = dict(given or {})
+    names = rule.params if rule.general else ("w_max",) if name == "hebbian_decay" else ()
+    defaults = rule.defaults if rule.general else (float("inf"),) * len(names)
+    unknown = sorted(set(given) - set(names))
+    if unknown:
+        raise ValueError(
+            f"rule {name!r} has no parameter {unknown[0]!r}; its parameters: "
+            f"{['eta', 'lambda', *names]}"
+        )
+    values = {}
+    for key, default in zip(names, defaults, strict=True):
+        try:
+            v = np.asarray(given.get(key, default), dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"rule {name!r}: parameter {key!r} must be numbers") from None
+        v = np.broadcast_to(v, (n,)).copy() if v.ndim == 0 else v
+        if v.shape != (n,):
+            raise ValueError(f"rule {name!r}: parameter {key!r} has {v.size} values, not {n}")
+        if key == "w_max":
+            if np.isnan(v).any() or (v <= 0).any():
+                raise ValueError(f"rule {name!r}: w_max must be > 0 (inf: no clip), got {v}")
+        elif not np.isfinite(v).all():
+            raise ValueError(f"rule {name!r}: parameter {key!r} must be finite, got {v}")
+        values[key] = v
+    if rule.check is not None:
+        rule.check(values)
+    return values
+
+
+def runnable_rule(name: str, values: dict[str, np.ndarray]) -> Rule:
+    """The rule the kernels run: the published rule stays on its own compiled path unless
+    it is given a finite ``w_max``."""
+    rule = get_rule(name)
+    if name == "hebbian_decay" and not rule.general and "w_max" in values:
+        if np.isfinite(values["w_max"]).any():
+            return GENERAL_HEBBIAN
+    return rule
+
+
 def protocol_code(name: str) -> int:
     try:
         return PROTOCOLS[name]
@@ -103,3 +160,168 @@ def protocol_code(name: str) -> int:
 
 
 register_rule("hebbian_decay", hebbian_decay, hebbian_decay_numpy)
+
+
+# --------------------------------------------------------------------------
+# Rules with named parameters (EXTENSIONS.md E2)
+# --------------------------------------------------------------------------
+#
+# A *general* rule is a numba scalar function with the signature
+#
+#     rule(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn) -> (p_new, e_new)
+#
+# per (edge, episode) after each env.step: p the plastic part, e the edge's eligibility
+# (float32, starts at 0; rules without one return it unchanged), h = sum_t post_t pre_t,
+# a = sum_t pre_t, b = sum_t post_t, q = sum_t post_t^2 (float32, summed over the T
+# iterations in order), w the weight during the step, w0 the developed weight, T the
+# thinking steps, eta and lam the point's float64 values, theta the point's named
+# parameters (float64, in the rule's declared order), tag the dominant morphogen of the
+# edge's source neuron, mr = r_t - rbar (the reward factor; rbar is tracked only for a
+# rule that declares ``reward_beta``), mn the modulatory neuron's state (1.0 if none).
+# Its NumPy version takes the same arguments with arrays for the per-edge ones and
+# returns (p_new, e_new) arrays; compiled and NumPy must agree bit for bit.
+# Every general rule accepts ``w_max`` (default inf): after the update |w0 + p| is clipped
+# to w_max (p_new = +-f32(w_max) - w0 where w0 + p_new leaves the band).
+
+MAX_MORPHOGEN_GAINS = 8
+"""``morphogen_signed`` has gains g0..g7; a neuron whose dominant morphogen is beyond them
+(never with the published 3-4 morphogens) uses the last one."""
+
+
+@numba.njit(cache=True)
+def abcd(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    """p <- (1 - lam) p + eta (A h + B a + C b + D T), the combination in float32 with
+    terms of coefficient 0 left out, so A=1, B=C=D=0 is ``hebbian_decay`` bit for bit."""
+    s = np.float32(theta[0]) * h
+    if theta[1] != 0.0:
+        s = s + np.float32(theta[1]) * a
+    if theta[2] != 0.0:
+        s = s + np.float32(theta[2]) * b
+    if theta[3] != 0.0:
+        s = s + np.float32(theta[3] * T)
+    return np.float32(1.0 - lam) * p + np.float32(eta) * s, e
+
+
+def abcd_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    s = np.float32(theta[0]) * h
+    if theta[1] != 0.0:
+        s = s + np.float32(theta[1]) * a
+    if theta[2] != 0.0:
+        s = s + np.float32(theta[2]) * b
+    if theta[3] != 0.0:
+        s = s + np.float32(theta[3] * T)
+    return np.float32(1.0 - lam) * p + np.float32(eta) * s, e
+
+
+@numba.njit(cache=True)
+def oja(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    """p <- (1 - lam) p + eta (h - q w), float32, w the weight during the step."""
+    return np.float32(1.0 - lam) * p + np.float32(eta) * (h - q * w), e
+
+
+def oja_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    return np.float32(1.0 - lam) * p + np.float32(eta) * (h - q * w), e
+
+
+@numba.njit(cache=True)
+def morphogen_signed(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    """p <- (1 - lam) p + eta_e h, eta_e = eta * g[dominant morphogen of the source]
+    (formed in float64, rounded once)."""
+    g = theta[min(tag, MAX_MORPHOGEN_GAINS - 1)]
+    return np.float32(1.0 - lam) * p + np.float32(eta * g) * h, e
+
+
+def morphogen_signed_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    g = np.asarray(theta)[np.minimum(tag, MAX_MORPHOGEN_GAINS - 1)]
+    return np.float32(1.0 - lam) * p + (eta * g).astype(np.float32) * h, e
+
+
+@numba.njit(cache=True)
+def modulated(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    """Three-factor: E <- (1 - 1/tau) E + h; p <- (1 - lam) p + eta m E, m = mr (reward,
+    ``neuron`` = 0) or mn (the modulatory neuron, ``neuron`` = 1); eta m in float64."""
+    e_new = np.float32(1.0 - 1.0 / theta[0]) * e + h
+    m = mn if theta[2] != 0.0 else mr
+    return np.float32(1.0 - lam) * p + np.float32(eta * m) * e_new, e_new
+
+
+def modulated_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    e_new = np.float32(1.0 - 1.0 / theta[0]) * e + h
+    m = float(mn) if theta[2] != 0.0 else float(mr)
+    return np.float32(1.0 - lam) * p + np.float32(eta * m) * e_new, e_new
+
+
+@numba.njit(cache=True)
+def hebbian_decay_general(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    """``hebbian_decay`` in the general signature (run when it is given ``w_max``)."""
+    return np.float32(1.0 - lam) * p + np.float32(eta) * h, e
+
+
+def hebbian_decay_general_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+    return np.float32(1.0 - lam) * p + np.float32(eta) * h, e
+
+
+def _check_modulated(values: dict[str, np.ndarray]) -> None:
+    if (values["tau"] < 1.0).any():
+        raise ValueError("modulated: tau must be >= 1 (E decays by 1 - 1/tau)")
+    if not np.isin(values["neuron"], (0.0, 1.0)).all():
+        raise ValueError("modulated: neuron must be 0 (reward factor) or 1 (modulatory neuron)")
+
+
+def register_general_rule(
+    name: str,
+    kernel: Any,
+    numpy_version: Any,
+    params: dict[str, float],
+    reward_beta: str | None = None,
+    check: Any = None,
+) -> Rule:
+    """Make a general rule (signature above) available as ``rule=name`` with the named
+    parameters ``params`` (name -> default; ``w_max`` is added). ``reward_beta`` names the
+    parameter the kernel's running reward mean uses; ``check(values)`` may refuse values."""
+    if not hasattr(kernel, "py_func"):
+        raise TypeError(f"rule {name!r}: the kernel must be a numba.njit function")
+    names = tuple(params) + ("w_max",)
+    if len(set(names)) != len(names) or {"eta", "lambda", "decay"} & set(names):
+        raise ValueError(f"rule {name!r}: parameter names {names} repeat or shadow eta/lambda")
+    defaults = tuple(float(v) for v in params.values()) + (float("inf"),)
+    rule = Rule(
+        name,
+        kernel,
+        numpy_version,
+        True,
+        general=True,
+        params=names,
+        defaults=defaults,
+        reward_beta=reward_beta,
+        check=check,
+    )
+    RULES[name] = rule
+    return rule
+
+
+register_general_rule("abcd", abcd, abcd_numpy, {"A": 1.0, "B": 0.0, "C": 0.0, "D": 0.0})
+register_general_rule("oja", oja, oja_numpy, {})
+register_general_rule(
+    "morphogen_signed",
+    morphogen_signed,
+    morphogen_signed_numpy,
+    {f"g{k}": 1.0 for k in range(MAX_MORPHOGEN_GAINS)},
+)
+register_general_rule(
+    "modulated",
+    modulated,
+    modulated_numpy,
+    {"tau": 10.0, "beta": 0.1, "neuron": 0.0},
+    reward_beta="beta",
+    check=_check_modulated,
+)
+GENERAL_HEBBIAN = Rule(
+    "hebbian_decay",
+    hebbian_decay_general,
+    hebbian_decay_general_numpy,
+    True,
+    general=True,
+    params=("w_max",),
+    defaults=(float("inf"),),
+)

@@ -1,0 +1,323 @@
+"""The lockstep rollout for rules with named parameters (EXTENSIONS.md E2).
+
+The same episodes as :func:`.rollout.rollout_points` (same blocks of ``LANES`` episodes,
+same controller arithmetic, same lane refill), with the general rule signature of
+:mod:`morphoplast.plasticity.rules`: besides the Hebbian trace h it accumulates per
+neuron and block the sums of the pre-iteration states (a), of the outputs (b) and of the
+squared outputs (q) over the T iterations, keeps an eligibility per edge, the running
+reward mean rbar and the modulatory neuron's state per episode, and clips to ``w_max``.
+The published rule never comes here (``rule=None`` in :mod:`.rollout` keeps its bits and
+its on-disk cache); this kernel takes the rule as a compiled function (one compilation
+per rule and process).
+
+Protocols: under OFF->ON the plastic part and the weights do not move before phase 2;
+the eligibility and rbar (state of the rule, not plasticity) evolve from the first step.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..envs.twin_base import env_act, env_observe, env_reward
+from ..plasticity.rules import OFF_ON
+from .controller import (
+    LANES,
+    aligned_zeros,
+    lanes_iteration,
+    lanes_muladd,
+    lanes_muladd_exact,
+    lanes_muladd_small,
+    lanes_row_flags,
+)
+from .controller.intrinsics import _LANE_SHIFT
+from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
+
+F32 = np.float32
+_JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
+
+# fmt: off
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _think_block_sums(
+    ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps
+):
+    """T thinking iterations of one block with the trace H and the neuron sums."""
+    n = meta[0]
+    n_edges = meta[1]
+    lanes_row_flags(X, xo, meta[0], FX, fo)
+    H[ho : ho + n_edges * LANES] = 0.0
+    SA[xo : xo + n * LANES] = 0.0
+    SB[xo : xo + n * LANES] = 0.0
+    SQ[xo : xo + n * LANES] = 0.0
+    for _ in range(thinking_steps):
+        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
+        for k in range(n_edges):
+            o = ho + k * LANES
+            post, pre = edges[2 * k], edges[2 * k + 1]
+            flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
+            if flags == 0:
+                lanes_muladd(H, o, Y, xo + post, X, xo + pre, H, o)
+            elif flags & 4 == 0:
+                lanes_muladd_small(H, o, Y, xo + post, X, xo + pre, H, o)
+            else:
+                lanes_muladd_exact(H, o, Y, xo + post, X, xo + pre, H, o)
+        for i in range(xo, xo + n * LANES):
+            SA[i] += X[i]
+            y = Y[i]
+            SB[i] += y
+            SQ[i] += y * y
+        X, Y = Y, X
+        FX, FY = FY, FX
+
+
+@numba.njit(**_JIT)
+def _update_block_general(
+    rule, n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
+    etas, lams, theta, wmax, upd, mr, mn, b, change
+):
+    """The rule on every (edge, lane) of block b; per-lane sum of |delta| (plan order)."""
+    change[:] = 0.0
+    for k in range(n_edges):
+        post, pre = edges[2 * k], edges[2 * k + 1]
+        w0 = W0[k]
+        tag = tags[k]
+        for j in range(LANES):
+            q = b * LANES + j
+            i = eo + k * LANES + j
+            p = P[i]
+            p_new, e_new = rule(
+                p, EL[i], H[i], SA[xo + pre + j], SB[xo + post + j], SQ[xo + post + j],
+                W[wo + k * LANES + j], w0, thinking_steps, etas[q], lams[q], theta[q], tag,
+                mr[q], mn[q]
+            )
+            EL[i] = e_new
+            wm = wmax[q]
+            if wm < np.inf:
+                c = F32(wm)
+                wc = w0 + p_new
+                if wc > c:
+                    p_new = c - w0
+                elif wc < -c:
+                    p_new = -c - w0
+            if upd[q]:
+                delta = p_new - p
+                P[i] = p_new
+                W[wo + k * LANES + j] += delta
+                change[j] += abs(delta)
+
+
+@numba.njit(**_JIT)
+def _run_batch_general(
+    rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+    etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
+    params1, params2, switch_step, max_steps, act_low, act_high, stats
+):
+    n_seeds = states0.shape[0]
+    n = meta[0]
+    n_edges = meta[1]
+    n_rows = meta[2]
+    active = episode_ids.size
+    n_blocks = (active + LANES - 1) // LANES
+    slots = n_blocks * LANES
+    WB = (n_edges + 1) * LANES
+    XB = n_rows * LANES
+    EB = n_edges * LANES
+    trace = plastic and n_edges > 0
+
+    W = aligned_zeros(n_blocks * WB, F32)
+    for b in range(n_blocks):
+        for k in range(n_edges):
+            W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
+    X = aligned_zeros(n_blocks * XB, F32)
+    Y = aligned_zeros(n_blocks * XB, F32)
+    FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    nbp = n_blocks if trace else 0
+    P = aligned_zeros(nbp * EB, F32)
+    EL = aligned_zeros(nbp * EB, F32)
+    H = aligned_zeros(nbp * EB, F32)
+    SA = aligned_zeros(nbp * XB, F32)
+    SB = aligned_zeros(nbp * XB, F32)
+    SQ = aligned_zeros(nbp * XB, F32)
+    change = np.zeros(LANES)
+
+    ids = np.zeros(slots, dtype=np.int64)
+    offon = np.zeros(slots, dtype=np.bool_)
+    s_eta = np.zeros(slots)
+    s_lam = np.zeros(slots)
+    s_theta = np.zeros((slots, theta.shape[1]))
+    s_wmax = np.zeros(slots)
+    s_upd = np.zeros(slots, dtype=np.bool_)
+    rbar = np.zeros(slots)
+    mr = np.zeros(slots)
+    mn = np.ones(slots)
+    states = np.empty((slots, states0.shape[1]))
+    obs = np.empty((slots, obs0.shape[1]), dtype=F32)
+    acc = np.zeros((slots, N_STATS))
+    outs = np.empty(outputs.size, dtype=F32)
+    act = np.empty(outputs.size, dtype=F32)
+    rewards = np.zeros(slots)
+    for q in range(slots):
+        episode = episode_ids[min(q, active - 1)]
+        point, seed = divmod(episode, n_seeds)
+        ids[q] = episode
+        offon[q] = protocols[point] == OFF_ON
+        states[q] = states0[seed]
+        obs[q] = obs0[seed]
+        s_eta[q] = etas[point]
+        s_lam[q] = decays[point]
+        s_theta[q] = theta[point]
+        s_wmax[q] = wmax[point]
+        s_upd[q] = not offon[q]
+    done = np.zeros(slots, dtype=np.bool_)
+
+    for t in range(1, max_steps + 1):
+        if active == 0:
+            break
+        in_phase2 = t >= switch_step
+        if t == switch_step:
+            s_upd[:] = True
+        for q in range(active):
+            base = (q // LANES) * XB + q % LANES
+            for k in range(inputs.size):
+                X[base + inputs[k] * LANES] = obs[q, k]
+        blocks = (active + LANES - 1) // LANES
+        for b in range(blocks):
+            if trace:
+                _think_block_sums(
+                    ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
+                    SA, SB, SQ, thinking_steps
+                )
+            else:
+                _think_plain(
+                    ops, meta, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, thinking_steps
+                )
+        if thinking_steps % 2 == 1:
+            X, Y = Y, X
+        params = params2 if in_phase2 else params1
+        for q in range(active):
+            base = (q // LANES) * XB + q % LANES
+            for k in range(outputs.size):
+                outs[k] = X[base + outputs[k] * LANES]
+            terminated = env_act(code, states[q], outs, act, act_low, act_high, params)
+            env_observe(code, states[q], obs[q])
+            reward = env_reward(code, terminated, states[q])
+            rewards[q] = reward
+            acc[q, TOTAL] += reward
+            acc[q, LENGTH] = t
+            if not in_phase2:
+                acc[q, PHASE1] += reward
+                acc[q, PHASE1_LENGTH] = t
+            done[q] = terminated or t >= max_steps
+            if trace:
+                mr[q] = reward - rbar[q]
+                if mod_neuron >= 0:
+                    mn[q] = X[base + mod_neuron * LANES]
+        if trace:
+            for b in range(blocks):
+                _update_block_general(
+                    rule, n_edges, edges, tags, thinking_steps, W, b * WB, P, EL, H, b * EB,
+                    w0, SA, SB, SQ, b * XB, s_eta, s_lam, s_theta, s_wmax, s_upd, mr, mn, b,
+                    change
+                )
+                for q in range(b * LANES, min((b + 1) * LANES, active)):
+                    if in_phase2:
+                        acc[q, DW2] += change[q % LANES] / n_edges
+                    elif not offon[q]:
+                        acc[q, DW1] += change[q % LANES] / n_edges
+            if beta_index >= 0:
+                for q in range(active):
+                    rbar[q] = rbar[q] + s_theta[q, beta_index] * (rewards[q] - rbar[q])
+        q = 0
+        while q < active:
+            if not done[q]:
+                q += 1
+                continue
+            point, seed = divmod(ids[q], n_seeds)
+            for m in range(N_STATS):
+                stats[point, seed, m] = acc[q, m]
+            active -= 1
+            if q != active:
+                _move(
+                    active, q, n, n_edges, trace, X, W, P, EL, XB, WB, EB, ids, offon, states,
+                    obs, acc, s_eta, s_lam, s_theta, s_wmax, s_upd, rbar
+                )
+                done[q] = done[active]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _think_plain(ops, meta, W, wo, X, Y, xo, FX, FY, fo, thinking_steps):
+    lanes_row_flags(X, xo, meta[0], FX, fo)
+    for _ in range(thinking_steps):
+        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
+        X, Y = Y, X
+        FX, FY = FY, FX
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _move(
+    src, dst, n_rows_state, n_edges, plastic, X, W, P, EL, XB, WB, EB, ids, offon, states,
+    obs, acc, s_eta, s_lam, s_theta, s_wmax, s_upd, rbar
+):
+    """Episode slot src takes over slot dst (the sums SA/SB/SQ and H are rebuilt every
+    step, so they need not move)."""
+    bs, js = divmod(src, LANES)
+    bd, jd = divmod(dst, LANES)
+    for r in range(n_rows_state):
+        X[bd * XB + r * LANES + jd] = X[bs * XB + r * LANES + js]
+    for k in range(n_edges):
+        W[bd * WB + k * LANES + jd] = W[bs * WB + k * LANES + js]
+    if plastic:
+        for k in range(n_edges):
+            s = bs * EB + k * LANES + js
+            d = bd * EB + k * LANES + jd
+            P[d] = P[s]
+            EL[d] = EL[s]
+    ids[dst] = ids[src]
+    offon[dst] = offon[src]
+    states[dst] = states[src]
+    obs[dst] = obs[src]
+    acc[dst] = acc[src]
+    s_eta[dst] = s_eta[src]
+    s_lam[dst] = s_lam[src]
+    s_theta[dst] = s_theta[src]
+    s_wmax[dst] = s_wmax[src]
+    s_upd[dst] = s_upd[src]
+    rbar[dst] = rbar[src]
+
+
+@numba.njit(**_JIT)
+def rollout_points_general(
+    rule, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
+    plastic_points, theta, wmax, beta_index, mod_neuron, tags, states0, obs0, params1, params2,
+    switch_step, max_steps, act_low, act_high, stats
+):
+    """``rollout.rollout_points`` for a general rule: theta (P, K) the points' named
+    parameters, wmax (P,), beta_index the theta column of the reward mean's rate (-1:
+    none), mod_neuron the modulatory neuron's state index (-1: none), tags (E,) the
+    dominant morphogen of each plan edge's source."""
+    n_seeds = states0.shape[0]
+    for plastic in (False, True):
+        count = 0
+        for i in range(etas.size):
+            if plastic_points[i] == plastic:
+                count += n_seeds
+        if count == 0:
+            continue
+        ids = np.empty(count, dtype=np.int64)
+        m = 0
+        for i in range(etas.size):
+            if plastic_points[i] == plastic:
+                for s in range(n_seeds):
+                    ids[m] = i * n_seeds + s
+                    m += 1
+        _run_batch_general(
+            rule, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+            etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
+            params1, params2, switch_step, max_steps, act_low, act_high, stats
+        )
+
+
+# fmt: on
