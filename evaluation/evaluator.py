@@ -82,7 +82,10 @@ class Points:
         axes += [[float(v) for v in np.atleast_1d(params[k])] for k in names]
         rows = list(product(*axes))
         if not rows:
-            raise ValueError("a grid needs at least one value of every parameter")
+            raise ValueError(
+                "a grid needs at least one eta and one decay value (and one value of every "
+                "named parameter)"
+            )
         cols = list(zip(*rows, strict=True))
         extra = {k: np.array(cols[2 + i]) for i, k in enumerate(names)}
         return cls(np.array(cols[0]), np.array(cols[1]), protocol_code(protocol), extra)

@@ -268,6 +268,12 @@ def _check_modulated(values: dict[str, np.ndarray]) -> None:
         raise ValueError("modulated: neuron must be 0 (reward factor) or 1 (modulatory neuron)")
 
 
+def _check_gains(values: dict[str, np.ndarray]) -> None:
+    for key, v in values.items():
+        if key != "w_max" and (np.abs(v) > 1.0).any():
+            raise ValueError(f"morphogen_signed: gain {key!r} must lie in [-1, 1], got {v}")
+
+
 def register_general_rule(
     name: str,
     kernel: Any,
@@ -307,6 +313,7 @@ register_general_rule(
     morphogen_signed,
     morphogen_signed_numpy,
     {f"g{k}": 1.0 for k in range(MAX_MORPHOGEN_GAINS)},
+    check=_check_gains,
 )
 register_general_rule(
     "modulated",

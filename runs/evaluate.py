@@ -47,6 +47,14 @@ def checked_decays(values: list, where: str = "decay") -> list:
     return values
 
 
+def rule_params(cfg: DictConfig) -> dict[str, list]:
+    """``params.NAME=[...]`` of the command (null entries: the rule's default)."""
+    raw = cfg.get("params") or {}
+    if OmegaConf.is_config(raw):
+        raw = OmegaConf.to_container(raw)
+    return {str(k): _as_list(v) for k, v in raw.items() if v is not None}
+
+
 def command_settings(cfg: DictConfig) -> tuple[Episodes, Points]:
     """The command's default episodes and grid; every problem is a UsageError."""
     try:
@@ -55,7 +63,10 @@ def command_settings(cfg: DictConfig) -> tuple[Episodes, Points]:
         episodes = Episodes(
             cfg.task, tuple(_as_list(cfg.seeds)), variant, cfg.switch_step, cfg.rule
         )
-        points = Points.grid(_as_list(cfg.eta), checked_decays(_as_list(cfg.decay)), cfg.protocol)
+        points = Points.grid(
+            _as_list(cfg.eta), checked_decays(_as_list(cfg.decay)), cfg.protocol, rule_params(cfg)
+        )
+        points.rule_values(episodes.rule)  # unknown or non-finite parameters: before work
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None
     return episodes, points
@@ -78,7 +89,12 @@ def line_settings(
     if "eta" in record or "decay" in record:
         etas = _as_list(record.get("eta", 0.0))
         decays = checked_decays(_as_list(record.get("decay", 0.0)), "the line's decay")
-        points = Points.grid(etas, decays, protocol)
+        params = {k: np.unique(v).tolist() for k, v in points.params.items()}
+        params.update({k: _as_list(v) for k, v in (record.get("params") or {}).items()})
+        points = Points.grid(etas, decays, protocol, params)
+    elif record.get("params"):
+        params = {k: _as_list(v) for k, v in record["params"].items()}
+        points = Points.grid(np.unique(points.eta), np.unique(points.decay), protocol, params)
     return episodes, points
 
 
@@ -91,6 +107,7 @@ def result_rows(index: int, line: int, points: Points, ev, task: str) -> list[di
             "line": line,
             "eta": float(points.eta[i]),
             "decay": float(points.decay[i]),
+            **{k: float(v[i]) for k, v in points.params.items()},
             "evaluated": ev.evaluated,
             "fitness": float(fitness[i]),
             "rewards": _floats(ev.rewards[i]),

@@ -1,0 +1,56 @@
+"""``morphoplast evaluate rule=... params.X=[...]`` and its bad input."""
+
+import json
+
+import pytest
+from golden import load_golden
+from morphoplast.runs.cli import main
+
+
+@pytest.fixture
+def genome_file(tmp_path):
+    rec = load_golden("cartpole_networks")[0]
+    src = tmp_path / "g.json"
+    src.write_text(json.dumps(rec["genome"]))
+    return src
+
+
+def _rows(out):
+    return [json.loads(x) for x in out.read_text().splitlines()]
+
+
+def test_evaluate_an_abcd_grid(tmp_path, genome_file):
+    out = tmp_path / "out.jsonl"
+    args = ["evaluate", f"input={genome_file}", f"out={out}", "seeds=[42,43]",
+            "eta=[0.0,0.05]", "decay=[0.01]", "rule=abcd", "params.A=[1.0,0.5]",
+            "params.B=[0.0,0.1]"]  # fmt: skip
+    assert main(args) == 0
+    rows = _rows(out)
+    assert [(r["eta"], r["A"], r["B"]) for r in rows] == [
+        (e, a, b) for e in (0.0, 0.05) for a in (1.0, 0.5) for b in (0.0, 0.1)
+    ]
+    # A=1, B=0 is the published rule: the same row as rule=hebbian_decay
+    pub = tmp_path / "pub.jsonl"
+    assert main(["evaluate", f"input={genome_file}", f"out={pub}", "seeds=[42,43]",
+                 "eta=[0.05]", "decay=[0.01]"]) == 0  # fmt: skip
+    want = _rows(pub)[0]
+    got = next(r for r in rows if r["eta"] == 0.05 and r["A"] == 1.0 and r["B"] == 0.0)
+    assert got["rewards"] == want["rewards"]
+    assert got["mean_abs_dw"] == want["mean_abs_dw"]
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["rule=nope"], "known rules"),
+        (["rule=abcd", "params.tau=[2.0]"], "no parameter 'tau'"),
+        (["rule=abcd", "params.A=[nan]"], "finite"),
+        (["rule=oja", "params.w_max=[-1.0]"], "w_max"),
+    ],
+)
+def test_bad_rule_input_stops_before_work(tmp_path, genome_file, capsys, extra, message):
+    out = tmp_path / "out.jsonl"
+    code = main(["evaluate", f"input={genome_file}", f"out={out}", *extra])
+    assert code != 0
+    assert message in capsys.readouterr().err
+    assert not out.exists()
