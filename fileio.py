@@ -1,7 +1,8 @@
-"""Crash-safe file writing: a file is replaced whole or not at all."""
+"""Crash-safe file writing (a file is replaced whole or not at all) and JSON checkpoints."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Iterator
@@ -31,3 +32,29 @@ def atomic_write(path: str | Path) -> Iterator[TextIO]:
 def atomic_write_text(path: str | Path, text: str) -> None:
     with atomic_write(path) as fh:
         fh.write(text)
+
+
+def save_json_checkpoint(path: Path, data: dict) -> None:
+    """Atomic JSON checkpoint: written beside, then renamed over the old one."""
+    atomic_write_text(path, json.dumps(data))
+
+
+def load_json_checkpoint(path: Path, fmt: str, identity: dict) -> dict | None:
+    """The checkpoint at ``path`` or None; refuses another format or another run (its
+    ``identity``: whatever the run's result depends on)."""
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(
+            f"checkpoint {path} is not valid JSON ({exc}); move it away to restart this run"
+        ) from None
+    if data.get("format") != fmt:
+        raise ValueError(f"{path} is not a {fmt} file")
+    if data.get("identity") != identity:
+        raise ValueError(
+            f"checkpoint {path} belongs to another run ({data.get('identity')}); "
+            "use another output directory"
+        )
+    return data

@@ -10,7 +10,6 @@ generation is checkpointed atomically as JSON.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -19,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..fileio import atomic_write_text
+from ..fileio import load_json_checkpoint, save_json_checkpoint
 from .ranking import TIES, rank
 from .toolbox import individual_from_dict
 
@@ -152,6 +151,10 @@ def generation_stats(generation: int, population, n_evaluated: int, seconds: flo
 
 
 # -- checkpoints --------------------------------------------------------------------------
+def _identity(run_seed: int, settings: GASettings) -> dict:
+    return {"run_seed": run_seed, "settings": asdict(settings)}
+
+
 def save_checkpoint(
     path: Path,
     run_seed: int,
@@ -161,37 +164,22 @@ def save_checkpoint(
     history: list[dict],
     cache: dict,
 ) -> None:
-    """Atomic JSON checkpoint: written beside, then renamed over the old one."""
+    """The evaluated generation (each individual with its own result), the history and
+    the fitness cache, as one atomic JSON file."""
     data = {
         "format": CHECKPOINT_FORMAT,
-        "run_seed": run_seed,
-        "settings": asdict(settings),
+        "identity": _identity(run_seed, settings),
         "generation": generation,
         "population": [ind.to_dict() | {"result": ind.result} for ind in population],
         "history": history,
         "cache": cache,
     }
-    atomic_write_text(path, json.dumps(data))
+    save_json_checkpoint(path, data)
 
 
 def load_checkpoint(path: Path, run_seed: int, settings: GASettings) -> dict | None:
     """The checkpoint at ``path``, or None; refuses one written by a different run."""
-    if not path.is_file():
-        return None
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(
-            f"checkpoint {path} is not valid JSON ({exc}); move it away to restart this run"
-        ) from None
-    if data.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not a {CHECKPOINT_FORMAT} file")
-    if data["run_seed"] != run_seed or data["settings"] != asdict(settings):
-        raise ValueError(
-            f"checkpoint {path} belongs to another run (seed {data['run_seed']}, "
-            f"settings {data['settings']}); use another output directory"
-        )
-    return data
+    return load_json_checkpoint(path, CHECKPOINT_FORMAT, _identity(run_seed, settings))
 
 
 @dataclass

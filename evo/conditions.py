@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 # Per task: condition B's fixed point and condition C's ranges and mutation sigmas.
 TASK_PLASTICITY = {
     "cartpole": {"fixed": (-0.01, 0.01), "eta_range": (-0.5, 0.5), "eta_sigma": 0.05},
@@ -45,6 +47,20 @@ class Condition:
             raise ValueError(f"condition {self.name}: empty eta or lambda range")
         if self.evolved and (self.eta_sigma < 0 or self.decay_sigma < 0):
             raise ValueError(f"condition {self.name}: mutation sigmas must be >= 0")
+
+    def mutate_plasticity(
+        self, eta: float, decay: float, rng: np.random.Generator
+    ) -> tuple[float, float]:
+        """A mutated child's plasticity genes (C only; A and B keep theirs): each moves with
+        probability ``gene_mutation_rate`` by a clipped Gaussian step, eta first (the
+        published draws: ``u() < rate``, then ``normal(0, sigma)`` only if it moves)."""
+        if not self.evolved:
+            return eta, decay
+        if rng.random() < self.gene_mutation_rate:
+            eta = float(np.clip(eta + rng.normal(0.0, self.eta_sigma), *self.eta_range))
+        if rng.random() < self.gene_mutation_rate:
+            decay = float(np.clip(decay + rng.normal(0.0, self.decay_sigma), *self.decay_range))
+        return eta, decay
 
 
 def make_condition(name: str, task: str, **overrides) -> Condition:

@@ -186,11 +186,7 @@ def deap_toolbox(
     def mutate_morphonas(ind):
         """The published mutation; in C each plasticity gene moves with its own chance."""
         genes, eta, decay = layout.split(ind)
-        c = condition
-        if c.evolved and rng.random() < c.gene_mutation_rate:
-            eta = float(np.clip(eta + rng.normal(0.0, c.eta_sigma), *c.eta_range))
-        if c.evolved and rng.random() < c.gene_mutation_rate:
-            decay = float(np.clip(decay + rng.normal(0.0, c.decay_sigma), *c.decay_range))
+        eta, decay = condition.mutate_plasticity(eta, decay, rng)
         ind[:] = layout.join(encode(mutate(decode(genes), rng)), eta, decay)
         return (ind,)
 

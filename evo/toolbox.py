@@ -168,16 +168,7 @@ def make_toolbox(
             genome = mutate(ind.genome, rng)
         else:
             genome = _vector_mutation(ind.genome, rng, ops)
-        eta, decay = ind.eta, ind.decay
-        if condition.evolved:
-            if rng.random() < condition.gene_mutation_rate:
-                eta = float(
-                    np.clip(eta + rng.normal(0.0, condition.eta_sigma), *condition.eta_range)
-                )
-            if rng.random() < condition.gene_mutation_rate:
-                decay = float(
-                    np.clip(decay + rng.normal(0.0, condition.decay_sigma), *condition.decay_range)
-                )
+        eta, decay = condition.mutate_plasticity(ind.eta, ind.decay, rng)
         return make_individual(genome, eta, decay)
 
     toolbox.register("individual", individual)

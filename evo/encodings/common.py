@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-
-from ...fileio import atomic_write_text
 
 
 @dataclass
@@ -72,29 +68,3 @@ def generation_stats(
         "eval_seconds": seconds,
         **extra,
     }
-
-
-def save_json_checkpoint(path: Path, data: dict) -> None:
-    """Atomic JSON checkpoint: written beside, then renamed over the old one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(data))
-
-
-def load_json_checkpoint(path: Path, fmt: str, identity: dict) -> dict | None:
-    """The checkpoint at ``path`` or None; refuses another format or another run."""
-    if not path.is_file():
-        return None
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(
-            f"checkpoint {path} is not valid JSON ({exc}); move it away to restart this run"
-        ) from None
-    if data.get("format") != fmt:
-        raise ValueError(f"{path} is not a {fmt} file")
-    if data.get("identity") != identity:
-        raise ValueError(
-            f"checkpoint {path} belongs to another run ({data.get('identity')}); "
-            "use another output directory"
-        )
-    return data

@@ -26,10 +26,11 @@ from typing import Any
 import numpy as np
 from deap import tools
 
+from ...fileio import load_json_checkpoint, save_json_checkpoint
 from ..algorithm import GASettings, RunResult, breed, breeding_rng, initial_rng, tie_rng
 from ..conditions import Condition
 from ..ranking import rank
-from .common import EncodedIndividual, generation_stats, load_json_checkpoint, save_json_checkpoint
+from .common import EncodedIndividual, generation_stats
 from .jobs import evaluate_jobs
 from .phenotype import direct_topology
 
@@ -96,16 +97,7 @@ def make_direct_toolbox(condition: Condition, settings: DirectSettings, n_edges:
     def mutate(ind, rng):
         _seed_python_random(rng)
         (v,) = tools.mutGaussian(list(ind.weights), 0.0, settings.sigma, settings.indpb)
-        eta, decay = ind.eta, ind.decay
-        if condition.evolved:
-            if rng.random() < condition.gene_mutation_rate:
-                eta = float(
-                    np.clip(eta + rng.normal(0.0, condition.eta_sigma), *condition.eta_range)
-                )
-            if rng.random() < condition.gene_mutation_rate:
-                decay = float(
-                    np.clip(decay + rng.normal(0.0, condition.decay_sigma), *condition.decay_range)
-                )
+        eta, decay = condition.mutate_plasticity(ind.eta, ind.decay, rng)
         return DirectIndividual(np.clip(v, -w, w), eta, decay)
 
     return SimpleNamespace(

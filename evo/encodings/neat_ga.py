@@ -34,13 +34,12 @@ from typing import Any
 
 import neat
 
+from ...fileio import load_json_checkpoint, save_json_checkpoint
 from ..algorithm import RunResult
 from ..conditions import Condition
 from .common import (
     EncodedIndividual,
     generation_stats,
-    load_json_checkpoint,
-    save_json_checkpoint,
 )
 from .jobs import evaluate_jobs
 from .phenotype import EXPRESSION_THRESHOLD, cppn_plan, neat_network
