@@ -65,10 +65,10 @@ SMOKE_CAPS = {
     "primary": {"limit": 100},
     "extended": {"weak_sample": 20, "per_stratum": 10},
     "control": {"limit": 60},
-    "acrobot_static": {"limit": 6},
-    "acrobot_nonstationary": {"limit": 6},
-    "acrobot_extended_static": {"limit": 2},
-    "acrobot_extended_nonstationary": {"limit": 2},
+    "acrobot_static": {"limit": 4},
+    "acrobot_nonstationary": {"limit": 4},
+    "acrobot_extended_static": {"limit": 1},
+    "acrobot_extended_nonstationary": {"limit": 1},
 }
 SCALES = {
     "smoke": Scale(300, 200, 1, 2, population=10, generations=3, sweep_caps=SMOKE_CAPS),
