@@ -182,3 +182,30 @@ def test_grid_over_named_parameters():
     assert len(pts) == 8
     assert pts.params["A"].tolist() == [1.0, 1.0, 0.5, 0.5] * 2
     assert pts.params["B"].tolist() == [0.0, 0.2] * 4
+
+
+def test_modulated_with_tau_1_and_no_modulatory_neuron_is_hebbian_decay():
+    """tau = 1 makes E = h; with no hidden neuron m = 1: the published rule's bits."""
+    rng = np.random.default_rng(21)
+    net = random_net(rng, 6, 20, 3, "cartpole", 1.0)
+    net = Network(
+        neuron_ids=net.neuron_ids, pre=net.pre, post=net.post, weight=net.weight,
+        diameter=net.diameter, inputs=np.arange(4), outputs=np.arange(4, 6),
+    )  # fmt: skip
+    etas, decays = [0.0, 0.05, -0.1], [0.0, 0.01, 0.0]
+    kw = dict(seeds=range(42, 60))
+    published = evaluate(net, Episodes("cartpole", **kw), Points(etas, decays, 0))
+    mod = evaluate(
+        net,
+        Episodes("cartpole", rule="modulated", **kw),
+        Points(etas, decays, 0, {"tau": 1.0, "neuron": 1.0}),
+    )
+    for name in ("rewards", "lengths", "dw1_sum"):
+        assert np.array_equal(getattr(published, name), getattr(mod, name)), name
+    # the reward factor (CartPole: r = 1, rbar -> 1) shrinks the updates
+    rew = evaluate(
+        net,
+        Episodes("cartpole", rule="modulated", **kw),
+        Points(etas, decays, 0, {"tau": 1.0, "neuron": 0.0, "beta": 0.5}),
+    )
+    assert (rew.mean_abs_dw[1:] < published.mean_abs_dw[1:]).all()

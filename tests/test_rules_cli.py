@@ -54,3 +54,35 @@ def test_bad_rule_input_stops_before_work(tmp_path, genome_file, capsys, extra, 
     assert code != 0
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_morphogen_signed_through_evaluate(tmp_path, genome_file):
+    """Gains all 1 are the published rule; mixed signs change the run."""
+    out = tmp_path / "out.jsonl"
+    args = ["evaluate", f"input={genome_file}", f"out={out}", "seeds=[42,43,44]",
+            "eta=[0.05]", "decay=[0.01]", "rule=morphogen_signed", "params.g0=[1.0,-1.0]",
+            "params.g1=[1.0,0.5]"]  # fmt: skip
+    assert main(args) == 0
+    rows = _rows(out)
+    pub = tmp_path / "pub.jsonl"
+    assert main(["evaluate", f"input={genome_file}", f"out={pub}", "seeds=[42,43,44]",
+                 "eta=[0.05]", "decay=[0.01]"]) == 0  # fmt: skip
+    want = _rows(pub)[0]
+    same = next(r for r in rows if r["g0"] == 1.0 and r["g1"] == 1.0)
+    assert same["rewards"] == want["rewards"] and same["mean_abs_dw"] == want["mean_abs_dw"]
+    mixed = next(r for r in rows if r["g0"] == -1.0 and r["g1"] == 0.5)
+    assert mixed["mean_abs_dw"] != want["mean_abs_dw"]
+
+
+def test_dominant_morphogen_ties_go_to_the_lowest_index():
+    from types import SimpleNamespace
+
+    import numpy as np
+    from morphoplast.plasticity.morphogens import dominant_of_state
+
+    m = np.zeros((3, 2, 2))
+    m[:, 0, 0] = [0.1, 0.5, 0.5]  # tie 1/2 -> 1
+    m[:, 1, 1] = [0.7, 0.2, 0.7]  # tie 0/2 -> 0
+    m[:, 0, 1] = [0.0, 0.0, 0.3]
+    state = SimpleNamespace(morphogens=m, position=np.array([[0, 0], [0, 0], [1, 1], [0, 1]]))
+    assert dominant_of_state(state, np.array([1, 2, 3])).tolist() == [1, 0, 2]

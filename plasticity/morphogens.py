@@ -1,0 +1,41 @@
+"""Each neuron's dominant morphogen (EXTENSIONS.md E2, ``morphogen_signed``).
+
+The dominant morphogen of a neuron is the argmax of the morphogen concentrations of its
+grid cell at the end of development (ties -> lowest index). Development itself is not
+changed: :func:`develop_with_dominant` grows the genome once (``develop_snapshots`` with
+the last step as its only snapshot, the same arithmetic as ``develop``) and returns the
+controller network with a ``dominant`` array attached (state order = ascending ids).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..development.grow import DEFAULT_LIMITS, develop_snapshots
+from ..development.network import Network, controller_network
+
+
+def dominant_of_state(state, neuron_ids: np.ndarray) -> np.ndarray:
+    """argmax over morphogens at each neuron's cell (first maximum on ties)."""
+    pos = state.position[np.asarray(neuron_ids, dtype=np.int64)]
+    if pos.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    conc = state.morphogens[:, pos[:, 0], pos[:, 1]]  # (n_morphogens, n_neurons)
+    return np.argmax(conc, axis=0).astype(np.int64)
+
+
+def with_dominant(net: Network, dominant) -> Network:
+    """``net`` carrying ``dominant`` (one morphogen index per neuron, state order)."""
+    dominant = np.asarray(dominant, dtype=np.int64)
+    if dominant.shape != (net.n_neurons,):
+        raise ValueError(f"dominant has {dominant.size} entries for {net.n_neurons} neurons")
+    object.__setattr__(net, "dominant", dominant)
+    return net
+
+
+def develop_with_dominant(genome, input_dim: int, output_dim: int, limits=DEFAULT_LIMITS):
+    """The controller of ``genome`` (as ``develop`` + ``controller_network``) with each
+    neuron's dominant morphogen attached."""
+    conn, (state,) = develop_snapshots(genome, [genome.max_growth_steps], limits)
+    net = controller_network(conn, input_dim, output_dim)
+    return with_dominant(net, dominant_of_state(state, net.neuron_ids))
