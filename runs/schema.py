@@ -50,3 +50,14 @@ SWEEP_SCHEMA = pa.schema([
     ("baseline_phase1_rewards", _floats),
     ("baseline_lengths", _ints),
 ])  # fmt: skip
+
+
+def sweep_schema(param_names=()) -> pa.Schema:
+    """``SWEEP_SCHEMA`` with one float64 column per named rule parameter of the grid (after
+    ``decay``); with none it is ``SWEEP_SCHEMA`` itself."""
+    if not param_names:
+        return SWEEP_SCHEMA
+    fields = list(SWEEP_SCHEMA)
+    at = SWEEP_SCHEMA.get_field_index("decay") + 1
+    extra = [pa.field(name, pa.float64()) for name in param_names]
+    return pa.schema(fields[:at] + extra + fields[at:])

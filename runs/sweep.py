@@ -33,7 +33,7 @@ from ..plasticity.rules import PROTOCOLS, get_rule
 from .errors import UsageError
 from .parts import PartWriter, read_manifest, read_parts
 from .pool import _run_chunks, network_of
-from .schema import SWEEP_SCHEMA
+from .schema import sweep_schema
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,7 @@ class SweepSpec:
     switch_steps: tuple[int | None, ...]
     protocol: str
     rule: str
+    params: tuple[tuple[str, tuple[float, ...]], ...] = ()  # the rule's named grid axes
 
     def __post_init__(self) -> None:
         task_spec(self.task)
@@ -71,9 +72,35 @@ class SweepSpec:
             raise ValueError(f"a sweep's variant is a name, got {self.variant!r}")
         for step in self.switch_steps:
             resolve_variant(self.task, self.variant, step)  # unknown variant / bad step
+        for name, values in self.params:
+            if not values:
+                raise ValueError(f"grid.params.{name} must list at least one value")
+            if len(set(values)) != len(values):
+                raise ValueError(f"grid.params.{name} repeats a value: {list(values)}")
+        self.points().rule_values(self.rule)  # a foreign or non-finite parameter: now
 
     def points(self) -> Points:
-        return Points.grid(self.etas, self.decays, self.protocol)
+        return Points.grid(self.etas, self.decays, self.protocol, dict(self.params) or None)
+
+    @property
+    def param_names(self) -> list[str]:
+        return [name for name, _ in self.params]
+
+    def n_points(self) -> int:
+        n = len(self.etas) * len(self.decays)
+        for _, values in self.params:
+            n *= len(values)
+        return n
+
+    def settings(self) -> dict[str, Any]:
+        """The manifest's settings (no ``params`` key for a published-rule-only grid, so
+        the fingerprints of existing sweeps do not change)."""
+        out = asdict(self)
+        if not self.params:
+            del out["params"]
+        else:
+            out["params"] = {name: list(values) for name, values in self.params}
+        return out
 
     def episodes(self, switch_step: int | None) -> Episodes:
         return Episodes(self.task, self.seeds, self.variant, switch_step, self.rule)
@@ -82,8 +109,14 @@ class SweepSpec:
 def network_rows(spec: SweepSpec, pool_rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """All rows of some pool networks (a worker's job)."""
     points = spec.points()
-    # the frozen baseline first, then the grid (frozen grid points share its episodes)
-    with_base = Points(np.r_[0.0, points.eta], np.r_[0.0, points.decay], np.r_[0, points.protocol])
+    # the frozen baseline first, then the grid (frozen grid points share its episodes); the
+    # baseline takes the rule's defaults with no w_max clip
+    base = {k: v[0] for k, v in points.rule_values(spec.rule).items()}
+    base["w_max"] = np.inf
+    params = {k: np.r_[base[k], v] for k, v in points.params.items()}
+    with_base = Points(
+        np.r_[0.0, points.eta], np.r_[0.0, points.decay], np.r_[0, points.protocol], params
+    )
     # the switch step each requested step resolves to (the variant's default for None)
     steps = {
         switch: (
@@ -111,6 +144,7 @@ def network_rows(spec: SweepSpec, pool_rows: list[dict[str, Any]]) -> list[dict[
                     "protocol": spec.protocol,
                     "eta": float(with_base.eta[i]),
                     "decay": float(with_base.decay[i]),
+                    **{k: float(v[i]) for k, v in with_base.params.items()},
                     "rewards": ev.rewards[i].tolist(),
                     "phase1_rewards": ev.phase1_rewards[i].tolist(),
                     "phase2_rewards": ev.phase2_rewards[i].tolist(),
@@ -165,7 +199,25 @@ def sweep_spec(cfg: DictConfig) -> SweepSpec:
         tuple(None if s is None else int(s) for s in switch),
         cfg.protocol,
         cfg.rule,
+        grid_params(cfg),
     )
+
+
+def grid_params(cfg: DictConfig) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """``grid.params.NAME: [...]`` of a study (null entries: not an axis)."""
+    raw = cfg.grid.get("params") if "params" in cfg.grid else None
+    if not raw:
+        return ()
+    raw = OmegaConf.to_container(raw) if OmegaConf.is_config(raw) else raw
+    out = []
+    for name, values in raw.items():
+        if values is None:
+            continue
+        values = values if isinstance(values, list | tuple) else [values]
+        if not all(isinstance(v, int | float) for v in values):
+            raise ValueError(f"grid.params.{name} must be numbers, got {values}")
+        out.append((str(name), tuple(float(v) for v in values)))
+    return tuple(out)
 
 
 def import_command(cfg: DictConfig) -> int:
@@ -228,13 +280,13 @@ def sweep_command(cfg: DictConfig) -> int:
         settings = {
             "kind": "sweep",
             "name": cfg.name,
-            **asdict(spec),
+            **spec.settings(),
             "filter": flt,
             "pool": str(pool_dir.resolve()),
             "pool_fingerprint": pool_manifest["fingerprint"],
             "chunk": int(cfg.chunk),
         }
-        writer = PartWriter(Path(cfg.out), SWEEP_SCHEMA, settings).open()
+        writer = PartWriter(Path(cfg.out), sweep_schema(spec.param_names), settings).open()
         executor = make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     except (ValueError, FileNotFoundError, TypeError) as exc:
         raise UsageError(str(exc)) from None
@@ -247,13 +299,20 @@ def sweep_command(cfg: DictConfig) -> int:
     finally:
         executor.close()
     seconds = time.perf_counter() - t0
-    n_rows = len(records) * len(spec.switch_steps) * len(spec.etas) * len(spec.decays)
+    n_rows = len(records) * len(spec.switch_steps) * spec.n_points()
     writer.finish(networks=len(records), rows=n_rows, seeds=list(spec.seeds))
     print(
         f"sweep {cfg.name}: {len(records)} networks, {n_rows} rows in {cfg.out} "
         f"({ran} of {len(jobs)} parts computed now, {seconds:.1f} s)"
     )
-    if cfg.analyze:
+    if cfg.analyze and spec.params:
+        # a grid over a rule's named parameters: the per-parameter analysis (oracle,
+        # regret, split-half CV, harm, effect sizes, sign tests), not the eta x decay one
+        from ..evaluation.rule_analysis import write_rule_analysis
+
+        write_rule_analysis(Path(cfg.out), Path(cfg.analysis_out), spec.param_names, spec.rule)
+        print(f"sweep {cfg.name}: rule analysis in {cfg.analysis_out}")
+    elif cfg.analyze:
         from .analyze import analyze_sweeps
 
         analyze_sweeps(
