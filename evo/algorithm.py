@@ -128,10 +128,11 @@ def generation_stats(generation: int, population, n_evaluated: int, seconds: flo
     fitness = fitnesses(population)
     eta = np.array([ind.eta for ind in population])
     decay = np.array([ind.decay for ind in population])
-    best = population[int(np.argmax(fitness))]  # first of the best
+    b = int(np.argmax(fitness))  # the first of the best, in population order
+    best = population[b]
     return {
         "generation": generation,
-        "best_fitness": float(fitness[int(np.argmax(fitness))]),
+        "best_fitness": float(fitness[b]),
         "mean_fitness": float(np.mean(fitness)),
         "median_fitness": float(np.median(fitness)),
         "std_fitness": float(np.std(fitness)),

@@ -14,6 +14,8 @@ published ones, spec section 7) or DEAP's on the flat [0, 1] vector: ``uniform``
 (``tools.mutPolynomialBounded``). DEAP's operators draw from Python's ``random``; it is
 seeded from the generation's generator right before each call. The flat vector clamps
 integer genes to their encodable ranges (e.g. grids of 10..200), see ``genome.encode``.
+Ranking (elites, parents) is the GA's own, :func:`.ranking.rank` with the published tie
+order; for DEAP's algorithms and selections use :mod:`.deap_toolbox`.
 """
 
 from __future__ import annotations
@@ -175,7 +177,6 @@ def make_toolbox(
     toolbox.register("population", population)
     toolbox.register("mate", mate)
     toolbox.register("mutate", mutate_individual)
-    toolbox.register("select", select_best)
     toolbox.register(
         "clone",
         lambda ind: individual_from_dict(
@@ -183,9 +184,3 @@ def make_toolbox(
         ),
     )
     return toolbox
-
-
-def select_best(population, k: int):
-    """The ``k`` fittest, best first; ties keep population order (a stable sort)."""
-    order = sorted(range(len(population)), key=lambda i: -population[i].fitness.values[0])
-    return [population[i] for i in order[:k]]
