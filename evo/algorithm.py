@@ -123,13 +123,23 @@ def evaluate_population(population, evaluate_many: EvaluateMany, cache: dict) ->
     return len(todo)
 
 
-def generation_stats(generation: int, population, n_evaluated: int, seconds: float) -> dict:
-    """The published per-generation record (GA_EXACT.md section 8) and a few extras."""
-    fitness = fitnesses(population)
-    eta = np.array([ind.eta for ind in population])
-    decay = np.array([ind.decay for ind in population])
-    b = int(np.argmax(fitness))  # the first of the best, in population order
-    best = population[b]
+def generation_record(
+    generation: int,
+    results: list[dict],
+    etas: list[float],
+    decays: list[float],
+    n_evaluated: int,
+    seconds: float,
+    **extra: Any,
+) -> dict:
+    """The published per-generation record (GA_EXACT.md section 8) and a few extras, from
+    the population's results and plasticity genes in population order; the best is the
+    first of the best. Every encoding's GA records its generations with it, so
+    ``compare`` reads them alike."""
+    fitness = np.array([r["fitness"] for r in results], dtype=np.float64)
+    b = int(np.argmax(fitness))
+    best = results[b]
+    eta, decay = np.array(etas, dtype=np.float64), np.array(decays, dtype=np.float64)
     return {
         "generation": generation,
         "best_fitness": float(fitness[b]),
@@ -137,18 +147,31 @@ def generation_stats(generation: int, population, n_evaluated: int, seconds: flo
         "median_fitness": float(np.median(fitness)),
         "std_fitness": float(np.std(fitness)),
         "viable": int(np.count_nonzero(fitness > 0)),
-        "best_eta": best.eta,
-        "best_decay": best.decay,
+        "best_eta": float(eta[b]),
+        "best_decay": float(decay[b]),
         "mean_eta": float(np.mean(eta)),
         "std_eta": float(np.std(eta)),
         "mean_decay": float(np.mean(decay)),
         "std_decay": float(np.std(decay)),
-        "best_reward": float(best.result["mean_reward"] if best.result["evaluated"] else "nan"),
-        "best_neurons": int(best.result["n_neurons"]),
-        "best_edges": int(best.result["n_edges"]),
+        "best_reward": float(best["mean_reward"] if best["evaluated"] else "nan"),
+        "best_neurons": int(best["n_neurons"]),
+        "best_edges": int(best["n_edges"]),
         "evaluations": n_evaluated,
         "eval_seconds": seconds,
+        **extra,
     }
+
+
+def generation_stats(generation: int, population, n_evaluated: int, seconds: float) -> dict:
+    """:func:`generation_record` of an evaluated MorphoNAS population."""
+    return generation_record(
+        generation,
+        [ind.result for ind in population],
+        [ind.eta for ind in population],
+        [ind.decay for ind in population],
+        n_evaluated,
+        seconds,
+    )
 
 
 # -- checkpoints --------------------------------------------------------------------------

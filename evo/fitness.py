@@ -40,21 +40,14 @@ def _episodes(task: FitnessTask) -> Episodes:
     return Episodes(task.task, task.seeds, task.variant, task.switch_step, task.rule)
 
 
-def individual_fitness(task: FitnessTask, individual: dict[str, Any]) -> dict[str, Any]:
-    """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of one individual."""
-    episodes = task.episodes()
-    spec = episodes.spec
-    try:
-        net = grow_network(Genome.from_dict(individual["genome"]), spec.obs_dim, spec.n_actions)
-    except DevelopmentLimitError:  # a failed individual scores 0 (spec section 7)
-        return {
-            "fitness": 0.0,
-            "mean_reward": None,
-            "n_neurons": 0,
-            "n_edges": 0,
-            "evaluated": False,
-        }
-    ev = evaluate(net, episodes, Points.one(individual["eta"], individual["decay"]))
+FAILED = {"fitness": 0.0, "mean_reward": None, "n_neurons": 0, "n_edges": 0, "evaluated": False}
+"""The result of an individual that cannot be evaluated (e.g. over the development limits)."""
+
+
+def network_fitness(task: FitnessTask, net, eta: float, decay: float) -> dict[str, Any]:
+    """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of a network record
+    at one plasticity point, whatever encoding produced it."""
+    ev = evaluate(net, task.episodes(), Points.one(eta, decay))
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {
         "fitness": float(ev.fitness(task.task)[0]),
@@ -63,6 +56,16 @@ def individual_fitness(task: FitnessTask, individual: dict[str, Any]) -> dict[st
         "n_edges": net.n_edges,
         "evaluated": bool(ev.evaluated),
     }
+
+
+def individual_fitness(task: FitnessTask, individual: dict[str, Any]) -> dict[str, Any]:
+    """:func:`network_fitness` of a MorphoNAS individual (genome, eta, decay)."""
+    spec = task.episodes().spec
+    try:
+        net = grow_network(Genome.from_dict(individual["genome"]), spec.obs_dim, spec.n_actions)
+    except DevelopmentLimitError:  # a failed individual scores 0 (spec section 7)
+        return dict(FAILED)
+    return network_fitness(task, net, individual["eta"], individual["decay"])
 
 
 def fitness_batch(task: FitnessTask, individuals: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -27,10 +27,18 @@ import numpy as np
 from deap import tools
 
 from ...fileio import load_json_checkpoint, save_json_checkpoint
-from ..algorithm import GASettings, RunResult, breed, breeding_rng, initial_rng, tie_rng
+from ..algorithm import (
+    GASettings,
+    RunResult,
+    breed,
+    breeding_rng,
+    generation_record,
+    initial_rng,
+    tie_rng,
+)
 from ..conditions import Condition
 from ..ranking import rank
-from .common import EncodedIndividual, generation_stats
+from .common import EncodedIndividual
 from .jobs import evaluate_jobs
 from .phenotype import direct_topology
 
@@ -155,7 +163,7 @@ def run_direct(
         for ind, result in zip(population, results, strict=True):
             ind.result = result
             ind.fitness.values = (result["fitness"],)
-        stats = generation_stats(
+        stats = generation_record(
             generation, results, [i.eta for i in population], [i.decay for i in population],
             n_evaluated, time.perf_counter() - t0,
         )  # fmt: skip

@@ -13,27 +13,15 @@ import hashlib
 import json
 from typing import Any
 
-import numpy as np
-
-from ...evaluation.evaluator import Points, evaluate
-from ..fitness import FitnessTask
+from ..fitness import FitnessTask, network_fitness
 from .phenotype import job_network
 
 
 def job_fitness(task: FitnessTask, job: dict[str, Any]) -> dict[str, Any]:
     """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of one job."""
-    episodes = task.episodes()
-    spec = episodes.spec
+    spec = task.episodes().spec
     net = job_network(job, spec.obs_dim, spec.n_actions)
-    ev = evaluate(net, episodes, Points.one(job["eta"], job["decay"]))
-    mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
-    return {
-        "fitness": float(ev.fitness(task.task)[0]),
-        "mean_reward": mean if np.isfinite(mean) else None,
-        "n_neurons": net.n_neurons,
-        "n_edges": net.n_edges,
-        "evaluated": bool(ev.evaluated),
-    }
+    return network_fitness(task, net, job["eta"], job["decay"])
 
 
 def job_key(job: dict[str, Any]) -> str:

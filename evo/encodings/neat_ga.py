@@ -35,11 +35,10 @@ from typing import Any
 import neat
 
 from ...fileio import load_json_checkpoint, save_json_checkpoint
-from ..algorithm import RunResult
+from ..algorithm import RunResult, generation_record
 from ..conditions import Condition
 from .common import (
     EncodedIndividual,
-    generation_stats,
 )
 from .jobs import evaluate_jobs
 from .phenotype import EXPRESSION_THRESHOLD, cppn_plan, neat_network
@@ -531,7 +530,7 @@ def run_neat(
         results, n_evaluated = evaluate_jobs([run.job(g) for g in genomes], evaluate_many, cache)
         for genome, result in zip(genomes, results, strict=True):
             genome.fitness = result["fitness"]
-        stats = generation_stats(
+        stats = generation_record(
             generation, results, [g.eta for g in genomes], [g.decay for g in genomes],
             n_evaluated, time.perf_counter() - t0, species=len(run.species.species),
         )  # fmt: skip
