@@ -9,7 +9,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 QUICK = {
-    "bench_campaign.py": ["--generations", "20"],
+    "bench_campaign.py": ["--runs", "1", "--generations", "20", "--ties", "reference"],
     "bench_sweep.py": ["--per-stratum", "3", "--weak", "20", "--memory-networks", "60", "240"],
 }
 
@@ -24,6 +24,8 @@ def main() -> int:
         "bench_evaluator.py",
         "bench_campaign.py",
         "bench_sweep.py",
+        "bench_tasks.py",
+        "bench_encodings.py",
     ):
         print(f"\n===== {name} =====", flush=True)
         args = QUICK.get(name, []) if quick else []
