@@ -30,13 +30,32 @@ from .controller import (
     lanes_muladd_small,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT
+from .controller.intrinsics import _LANE_SHIFT, fma_f32
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
 
 F32 = np.float32
+_NEG_ZERO = F32(-0.0)
+_ONE = F32(1.0)
 _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 
 # fmt: off
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=False)
+def _neuron_sums(X, Y, xo, m, SA, SB, SQ):
+    """SA += X, SB += Y, SQ += round(Y * Y) over m entries from xo (float32; each written
+    as an fma: a * 1 + c = round(a + c), a * a + -0 = round(a * a), the same bits and
+    fast on subnormal operands)."""
+    a = SA[xo : xo + m]
+    bb = SB[xo : xo + m]
+    q = SQ[xo : xo + m]
+    x = X[xo : xo + m]
+    y = Y[xo : xo + m]
+    for i in range(m):
+        a[i] = fma_f32(x[i], _ONE, a[i])
+        yi = y[i]
+        bb[i] = fma_f32(yi, _ONE, bb[i])
+        q[i] = fma_f32(fma_f32(yi, yi, _NEG_ZERO), _ONE, q[i])
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -63,11 +82,9 @@ def _think_block_sums(
                 lanes_muladd_small(H, o, Y, xo + post, X, xo + pre, H, o)
             else:
                 lanes_muladd_exact(H, o, Y, xo + post, X, xo + pre, H, o)
-        for i in range(xo, xo + n * LANES):
-            SA[i] += X[i]
-            y = Y[i]
-            SB[i] += y
-            SQ[i] += y * y
+        # plain float32 adds and products, each written as an fma (a * 1 + c = round(a + c),
+        # a * a + -0 = round(a * a)): the same bits, without the slow subnormal assists
+        _neuron_sums(X, Y, xo, n * LANES, SA, SB, SQ)
         X, Y = Y, X
         FX, FY = FY, FX
 
@@ -77,35 +94,40 @@ def _update_block_general(
     rule, n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
     etas, lams, theta, wmax, upd, mr, mn, b, change
 ):
-    """The rule on every (edge, lane) of block b; per-lane sum of |delta| (plan order)."""
+    """The rule on every (edge, lane) of block b; per-lane sum of |delta| (plan order).
+    Branch-free per lane (the clip and the OFF->ON mask are selects; w_max = inf never
+    clips), the lane's settings read from per-block views."""
     change[:] = 0.0
+    q0 = b * LANES
+    l_eta = etas[q0 : q0 + LANES]
+    l_lam = lams[q0 : q0 + LANES]
+    l_theta = theta[q0 : q0 + LANES]
+    l_c = wmax[q0 : q0 + LANES].astype(F32)
+    l_upd = upd[q0 : q0 + LANES]
+    l_mr = mr[q0 : q0 + LANES]
+    l_mn = mn[q0 : q0 + LANES]
     for k in range(n_edges):
         post, pre = edges[2 * k], edges[2 * k + 1]
         w0 = W0[k]
         tag = tags[k]
+        o = eo + k * LANES
+        ow = wo + k * LANES
         for j in range(LANES):
-            q = b * LANES + j
-            i = eo + k * LANES + j
-            p = P[i]
+            p = P[o + j]
             p_new, e_new = rule(
-                p, EL[i], H[i], SA[xo + pre + j], SB[xo + post + j], SQ[xo + post + j],
-                W[wo + k * LANES + j], w0, thinking_steps, etas[q], lams[q], theta[q], tag,
-                mr[q], mn[q]
+                p, EL[o + j], H[o + j], SA[xo + pre + j], SB[xo + post + j], SQ[xo + post + j],
+                W[ow + j], w0, thinking_steps, l_eta[j], l_lam[j], l_theta[j], tag, l_mr[j],
+                l_mn[j]
             )
-            EL[i] = e_new
-            wm = wmax[q]
-            if wm < np.inf:
-                c = F32(wm)
-                wc = w0 + p_new
-                if wc > c:
-                    p_new = c - w0
-                elif wc < -c:
-                    p_new = -c - w0
-            if upd[q]:
-                delta = p_new - p
-                P[i] = p_new
-                W[wo + k * LANES + j] += delta
-                change[j] += abs(delta)
+            EL[o + j] = e_new
+            c = l_c[j]
+            wc = w0 + p_new
+            p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
+            u = l_upd[j]
+            delta = p_new - p
+            P[o + j] = p_new if u else p
+            W[ow + j] = W[ow + j] + delta if u else W[ow + j]
+            change[j] += abs(delta) if u else 0.0
 
 
 @numba.njit(**_JIT)

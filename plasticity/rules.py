@@ -31,6 +31,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from ..evaluation.controller.intrinsics import fma_f32
+
 ALWAYS = 0
 OFF_ON = 1
 PROTOCOLS = {"always": ALWAYS, "off_on": OFF_ON}
@@ -183,6 +185,26 @@ register_rule("hebbian_decay", hebbian_decay, hebbian_decay_numpy)
 # Every general rule accepts ``w_max`` (default inf): after the update |w0 + p| is clipped
 # to w_max (p_new = +-f32(w_max) - w0 where w0 + p_new leaves the band).
 
+
+@numba.njit(inline="always", cache=True)
+def _mul(a, b):
+    """round(a * b) in float32, as fma(a, b, -0): the same bits as the product, without the
+    slow subnormal assists of a plain float32 multiply."""
+    return fma_f32(a, b, np.float32(-0.0))
+
+
+@numba.njit(inline="always", cache=True)
+def _add(a, b):
+    """round(a + b) in float32, as fma(a, 1, b) (same bits; no subnormal assists)."""
+    return fma_f32(a, np.float32(1.0), b)
+
+
+@numba.njit(inline="always", cache=True)
+def _decay_plus(p, lam, c, s):
+    """f32(1 - lam) * p + c * s, each product and the sum rounded once (NumPy's order)."""
+    return _add(_mul(np.float32(1.0 - lam), p), _mul(c, s))
+
+
 MAX_MORPHOGEN_GAINS = 8
 """``morphogen_signed`` has gains g0..g7; a neuron whose dominant morphogen is beyond them
 (never with the published 3-4 morphogens) uses the last one."""
@@ -192,14 +214,16 @@ MAX_MORPHOGEN_GAINS = 8
 def abcd(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta (A h + B a + C b + D T), the combination in float32 with
     terms of coefficient 0 left out, so A=1, B=C=D=0 is ``hebbian_decay`` bit for bit."""
-    s = np.float32(theta[0]) * h
-    if theta[1] != 0.0:
-        s = s + np.float32(theta[1]) * a
-    if theta[2] != 0.0:
-        s = s + np.float32(theta[2]) * b
-    if theta[3] != 0.0:
-        s = s + np.float32(theta[3] * T)
-    return np.float32(1.0 - lam) * p + np.float32(eta) * s, e
+    # every term computed, the zero-coefficient ones dropped by selects (no branches, so
+    # the per-lane loop stays vectorised)
+    s = _mul(np.float32(theta[0]), h)
+    s1 = _add(s, _mul(np.float32(theta[1]), a))
+    s = s1 if theta[1] != 0.0 else s
+    s2 = _add(s, _mul(np.float32(theta[2]), b))
+    s = s2 if theta[2] != 0.0 else s
+    s3 = _add(s, np.float32(theta[3] * T))
+    s = s3 if theta[3] != 0.0 else s
+    return _decay_plus(p, lam, np.float32(eta), s), e
 
 
 def abcd_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
@@ -216,7 +240,7 @@ def abcd_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
 @numba.njit(cache=True)
 def oja(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta (h - q w), float32, w the weight during the step."""
-    return np.float32(1.0 - lam) * p + np.float32(eta) * (h - q * w), e
+    return _decay_plus(p, lam, np.float32(eta), _add(h, -_mul(q, w))), e
 
 
 def oja_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
@@ -228,7 +252,7 @@ def morphogen_signed(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta_e h, eta_e = eta * g[dominant morphogen of the source]
     (formed in float64, rounded once)."""
     g = theta[min(tag, MAX_MORPHOGEN_GAINS - 1)]
-    return np.float32(1.0 - lam) * p + np.float32(eta * g) * h, e
+    return _decay_plus(p, lam, np.float32(eta * g), h), e
 
 
 def morphogen_signed_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
@@ -240,9 +264,9 @@ def morphogen_signed_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr,
 def modulated(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """Three-factor: E <- (1 - 1/tau) E + h; p <- (1 - lam) p + eta m E, m = mr (reward,
     ``neuron`` = 0) or mn (the modulatory neuron, ``neuron`` = 1); eta m in float64."""
-    e_new = np.float32(1.0 - 1.0 / theta[0]) * e + h
+    e_new = _add(_mul(np.float32(1.0 - 1.0 / theta[0]), e), h)
     m = mn if theta[2] != 0.0 else mr
-    return np.float32(1.0 - lam) * p + np.float32(eta * m) * e_new, e_new
+    return _decay_plus(p, lam, np.float32(eta * m), e_new), e_new
 
 
 def modulated_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
@@ -254,7 +278,7 @@ def modulated_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
 @numba.njit(cache=True)
 def hebbian_decay_general(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """``hebbian_decay`` in the general signature (run when it is given ``w_max``)."""
-    return np.float32(1.0 - lam) * p + np.float32(eta) * h, e
+    return _decay_plus(p, lam, np.float32(eta), h), e
 
 
 def hebbian_decay_general_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
