@@ -86,3 +86,16 @@ def test_dominant_morphogen_ties_go_to_the_lowest_index():
     m[:, 0, 1] = [0.0, 0.0, 0.3]
     state = SimpleNamespace(morphogens=m, position=np.array([[0, 0], [0, 0], [1, 1], [0, 1]]))
     assert dominant_of_state(state, np.array([1, 2, 3])).tolist() == [1, 0, 2]
+
+
+def test_develop_with_dominant_is_the_developed_network():
+    import numpy as np
+    from morphoplast.development import grow_network
+    from morphoplast.plasticity.morphogens import develop_with_dominant
+    from morphoplast.runs.records import genome_of
+
+    genome = genome_of(load_golden("cartpole_networks")[0]["genome"])
+    a, b = grow_network(genome, 4, 2), develop_with_dominant(genome, 4, 2)
+    assert np.array_equal(a.pre, b.pre) and np.array_equal(a.post, b.post)
+    assert np.array_equal(a.weight, b.weight) and np.array_equal(a.inputs, b.inputs)
+    assert b.dominant.shape == (a.n_neurons,) and b.dominant.max() < genome.num_morphogens
