@@ -26,6 +26,7 @@ def main() -> int:
         "bench_sweep.py",
         "bench_tasks.py",
         "bench_encodings.py",
+        "bench_rules.py",
     ):
         print(f"\n===== {name} =====", flush=True)
         args = QUICK.get(name, []) if quick else []
