@@ -144,14 +144,15 @@ def test_neat_kill_and_resume_equals_uninterrupted(tmp_path, monkeypatch):
     assert ha == hb and len(ha) == 5
 
 
-def test_neat_results_do_not_depend_on_the_executor(tmp_path):
+@pytest.mark.parametrize("kind", ["processes", "dask"])
+def test_neat_results_do_not_depend_on_the_executor(tmp_path, kind):
     serial = tmp_path / "serial"
-    procs = tmp_path / "procs"
+    other = tmp_path / kind
     run = ["conditions=[C]", "ga.generations=1"]
     assert main(args(serial, "cartpole_hyperneat", *run)) == 0
-    assert main(args(procs, "cartpole_hyperneat", *run, "executor=processes",
+    assert main(args(other, "cartpole_hyperneat", *run, f"executor={kind}",
                      "executor.workers=2")) == 0  # fmt: skip
-    assert final_state(serial / "cartpole_hyperneat") == final_state(procs / "cartpole_hyperneat")
+    assert final_state(serial / "cartpole_hyperneat") == final_state(other / "cartpole_hyperneat")
 
 
 def test_bad_input(tmp_path, capsys):
