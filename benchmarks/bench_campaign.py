@@ -10,13 +10,16 @@ how many final best etas are negative (binomial sign test), their median, and in
 runs the best eta's sign changed after the top fitness was first reached. The published
 30 runs give 21/30 negative (p = 0.043), median -0.117, 11 sign changes; each published
 run took 6-7 hours with 8 workers. ``--runs 1`` times a single run.
+
+Each run checkpoints under ``--out`` (default ``outputs/bench_campaign/<ties>/<seed>.json``),
+so an interrupted benchmark resumes where it stopped; a run's wall time is the sum of its
+generations' evaluation seconds (breeding is microseconds), so resumed runs are timed too.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 import time
 from functools import partial
 from pathlib import Path
@@ -32,17 +35,24 @@ from morphoplast.runs.compare import sign_changed_after_top, sign_test
 PUBLISHED_SECONDS = 6.5 * 3600  # one run, 8 workers
 
 
-def run_campaign(seeds, ties: str, generations: int, executor, task) -> tuple[list, float]:
+def run_campaign(seeds, ties: str, generations: int, executor, task, out: Path):
+    """The histories of every run and their total wall time (evaluation seconds)."""
     toolbox = make_toolbox(make_condition("C", "cartpole"), GenomeShape(10, 10))
     settings = GASettings(population=50, generations=generations, ties=ties)
     evaluate_many = partial(executor.map, partial(individual_fitness, task))
+    (out / ties).mkdir(parents=True, exist_ok=True)
     histories = []
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
-        for seed in seeds:
-            result = run_ga(toolbox, settings, seed, evaluate_many, Path(tmp) / f"{seed}.json")
-            histories.append(result.history)
-    return histories, time.perf_counter() - t0
+    for seed in seeds:
+        t0 = time.perf_counter()
+        result = run_ga(toolbox, settings, seed, evaluate_many, out / ties / f"{seed}.json")
+        histories.append(result.history)
+        seconds = sum(g["eval_seconds"] for g in result.history)
+        print(
+            f"  {ties} seed {seed}: {seconds:.0f} s, final best eta "
+            f"{result.history[-1]['best_eta']:+.4f} ({time.perf_counter() - t0:.0f} s now)",
+            flush=True,
+        )
+    return histories, sum(g["eval_seconds"] for h in histories for g in h)
 
 
 def report(ties: str, histories: list, seconds: float, workers: int) -> None:
@@ -76,6 +86,7 @@ def main() -> None:
     parser.add_argument("--ties", default="reference,stable")
     parser.add_argument("--generations", type=int, default=200)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--out", type=Path, default=Path("outputs/bench_campaign"))
     args = parser.parse_args()
     task = FitnessTask("cartpole")
     seeds = range(1000, 1000 + args.runs)
@@ -89,7 +100,9 @@ def main() -> None:
             [warm.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
         )
         for ties in args.ties.split(","):
-            histories, seconds = run_campaign(seeds, ties, args.generations, executor, task)
+            histories, seconds = run_campaign(
+                seeds, ties, args.generations, executor, task, args.out
+            )
             report(ties, histories, seconds, args.workers)
     finally:
         executor.close()
