@@ -23,9 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from golden import load_golden  # noqa: E402
+from morphoplast.development.dominant import with_dominant  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
-from morphoplast.plasticity.morphogens import with_dominant  # noqa: E402
 
 SEEDS = tuple(range(42, 62))
 ETAS = [-0.05, -0.01, 0.01, 0.05]

@@ -1,4 +1,4 @@
-# morphoplast campaign [campaign=cartpole|acrobot|acrobot_ns|demo] [overrides]
+# morphoplast campaign [campaign=cartpole|acrobot|acrobot_ns|cartpole_abcd|demo|...] [overrides]
 # One command runs a whole campaign: every condition x every seed, one MLflow run each.
 defaults:
   - _self_
@@ -40,6 +40,12 @@ plasticity:                # per condition overrides (null: the paper's value fo
     decay_range: null
     eta_sigma: null
     decay_sigma: null
+  D:                       # C's eta and lambda genes plus the rule's named parameters
+    eta_range: null        # (task.rule), e.g. genes: {A: {range: [-1, 1], sigma: 0.1}}
+    decay_range: null
+    eta_sigma: null
+    decay_sigma: null
+    genes: null
 out: outputs/campaigns/${name}
 tracking_uri: sqlite:///mlflow.db
 artifact_root: mlartifacts

@@ -25,6 +25,13 @@ __all__ = [
 ]
 
 
-def grow_network(genome: Genome, input_dim: int, output_dim: int) -> Network:
-    """Genome -> controller network for a task with these observation/action sizes."""
+def grow_network(
+    genome: Genome, input_dim: int, output_dim: int, dominant: bool = False
+) -> Network:
+    """Genome -> controller network for a task with these observation/action sizes; with
+    ``dominant``, carrying each neuron's dominant morphogen (the same network)."""
+    if dominant:
+        from .dominant import develop_with_dominant
+
+        return develop_with_dominant(genome, input_dim, output_dim)
     return controller_network(develop(genome), input_dim, output_dim)

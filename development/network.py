@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -44,6 +44,7 @@ class Network:
     inputs: np.ndarray  # state indices written with the observation
     outputs: np.ndarray  # state indices read for the action (ascending id)
     positions: np.ndarray | None = None
+    dominant: np.ndarray | None = None  # each neuron's dominant morphogen (development.dominant)
 
     @property
     def n_neurons(self) -> int:
@@ -84,11 +85,12 @@ class Network:
             "thinking_steps": self.thinking_steps,
             "input_ids": self.input_ids,
             "output_ids": self.output_ids,
-        }
+        } | ({} if self.dominant is None else {"dominant": self.dominant.tolist()})
 
     @classmethod
     def from_record(cls, record: dict[str, Any], input_dim: int, output_dim: int) -> Network:
-        """Rebuild from a ``develop`` record (or golden line): ids and edges are enough."""
+        """Rebuild from a ``develop`` record (or golden line): ids and edges are enough;
+        a record's ``dominant`` (one morphogen index per neuron, id order) is kept."""
         ids = np.asarray(record["neuron_ids"], dtype=np.int64)
         edges = record["edges"]
         conn = Connections(
@@ -98,7 +100,16 @@ class Network:
             target=np.array([e[1] for e in edges], dtype=np.int64),
             weight=np.array([e[2] for e in edges], dtype=np.float64),
         )
-        return controller_network(conn, input_dim, output_dim)
+        net = controller_network(conn, input_dim, output_dim)
+        if record.get("dominant") is None:
+            return net
+        dominant = np.asarray(record["dominant"], dtype=np.int64)
+        if dominant.shape != (net.n_neurons,) or (dominant < 0).any():
+            raise ValueError(
+                f"'dominant' must list one morphogen index >= 0 per neuron ({net.n_neurons}), "
+                f"got {record['dominant']!r:.80}"
+            )
+        return replace(net, dominant=dominant)
 
 
 def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:

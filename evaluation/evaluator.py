@@ -273,11 +273,11 @@ def modulatory_neuron(net: Network) -> int:
 def edge_tags(net: Network, rule) -> np.ndarray:
     """Per edge (network order) the dominant morphogen of its source neuron; a rule that
     reads it needs a network that carries ``dominant`` (from development)."""
-    dominant = getattr(net, "dominant", None)
+    dominant = net.dominant
     if dominant is None:
-        if rule.name == "morphogen_signed":
+        if rule.needs_dominant:
             raise ValueError(
-                "rule 'morphogen_signed' needs each neuron's dominant morphogen: develop the "
+                f"rule {rule.name!r} needs each neuron's dominant morphogen: develop the "
                 "network from a genome (or a develop record that has 'dominant')"
             )
         return np.zeros(net.n_edges, dtype=np.int64)

@@ -163,15 +163,33 @@ def generation_record(
 
 
 def generation_stats(generation: int, population, n_evaluated: int, seconds: float) -> dict:
-    """:func:`generation_record` of an evaluated MorphoNAS population."""
+    """:func:`generation_record` of an evaluated MorphoNAS population (condition D: with
+    ``best_rule.X``, ``mean_rule.X`` and ``std_rule.X`` for each co-evolved parameter X)."""
+    results = [ind.result for ind in population]
     return generation_record(
         generation,
-        [ind.result for ind in population],
+        results,
         [ind.eta for ind in population],
         [ind.decay for ind in population],
         n_evaluated,
         seconds,
+        **rule_gene_stats(results, [ind.params for ind in population]),
     )
+
+
+def rule_gene_stats(results: list[dict], params: list[dict]) -> dict[str, float]:
+    """The best individual's value (first of the best), the mean and the SD of each
+    co-evolved rule parameter (none outside condition D)."""
+    if not params or not params[0]:
+        return {}
+    b = int(np.argmax([r["fitness"] for r in results]))
+    stats = {}
+    for name in params[0]:
+        values = np.array([p[name] for p in params], dtype=np.float64)
+        stats[f"best_rule.{name}"] = float(values[b])
+        stats[f"mean_rule.{name}"] = float(np.mean(values))
+        stats[f"std_rule.{name}"] = float(np.std(values))
+    return stats
 
 
 # -- checkpoints --------------------------------------------------------------------------

@@ -3,6 +3,9 @@
 A: no plasticity (eta = lambda = 0). B: plasticity fixed at the characterisation defaults.
 C: eta and lambda are two extra genes, initialised uniformly in their ranges, inherited
 from a random parent at crossover and mutated with Gaussian steps (clipped).
+D (EXTENSIONS.md E2): as C, plus the chosen rule's named parameters as further genes after
+eta and lambda (``rule_genes``: name, low, high, sigma each), drawn, inherited and mutated
+the same way and in that order.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ class Condition:
     eta_sigma: float = 0.0
     decay_sigma: float = DECAY_SIGMA
     gene_mutation_rate: float = GENE_MUTATION_RATE
+    rule_genes: tuple[tuple[str, float, float, float], ...] = ()  # D: (name, low, high, sigma)
 
     def __post_init__(self) -> None:
         lo, hi = self.eta_range
@@ -47,6 +51,33 @@ class Condition:
             raise ValueError(f"condition {self.name}: empty eta or lambda range")
         if self.evolved and (self.eta_sigma < 0 or self.decay_sigma < 0):
             raise ValueError(f"condition {self.name}: mutation sigmas must be >= 0")
+        genes = tuple(_rule_gene(self.name, g) for g in self.rule_genes)
+        if len({g[0] for g in genes}) != len(genes):
+            raise ValueError(f"condition {self.name}: a rule gene is listed twice")
+        if genes and not self.evolved:
+            raise ValueError(f"condition {self.name}: rule genes need an evolved condition")
+        object.__setattr__(self, "rule_genes", genes)
+
+    @property
+    def rule_gene_names(self) -> tuple[str, ...]:
+        return tuple(g[0] for g in self.rule_genes)
+
+    def initial_rule_params(self, rng: np.random.Generator) -> dict[str, float]:
+        """A new individual's rule genes, each uniform in its range, in order."""
+        return {name: float(rng.uniform(lo, hi)) for name, lo, hi, _ in self.rule_genes}
+
+    def inherit_rule_params(self, a: dict, b: dict, rng: np.random.Generator) -> dict:
+        """A child's rule genes, each from a random parent (one coin per gene, in order)."""
+        return {name: (a if rng.random() < 0.5 else b)[name] for name in self.rule_gene_names}
+
+    def mutate_rule_params(self, params: dict, rng: np.random.Generator) -> dict:
+        """Each rule gene moves with probability ``gene_mutation_rate`` by a clipped
+        Gaussian step (drawn after eta's and lambda's, in order)."""
+        params = dict(params)
+        for name, lo, hi, sigma in self.rule_genes:
+            if rng.random() < self.gene_mutation_rate:
+                params[name] = float(np.clip(params[name] + rng.normal(0.0, sigma), lo, hi))
+        return params
 
     def mutate_plasticity(
         self, eta: float, decay: float, rng: np.random.Generator
@@ -63,8 +94,39 @@ class Condition:
         return eta, decay
 
 
+def _rule_gene(condition: str, gene) -> tuple[str, float, float, float]:
+    """(name, low, high, sigma), checked."""
+    try:
+        name, lo, hi, sigma = gene
+        lo, hi, sigma = float(lo), float(hi), float(sigma)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"condition {condition}: a rule gene is name: {{range: [low, high], sigma: s}}, "
+            f"got {gene!r}"
+        ) from None
+    if not (np.isfinite([lo, hi, sigma]).all() and lo < hi and sigma >= 0):
+        raise ValueError(
+            f"condition {condition}: rule gene {name!r} needs finite low < high and sigma >= 0, "
+            f"got range [{lo}, {hi}], sigma {sigma}"
+        )
+    return str(name), lo, hi, sigma
+
+
+def rule_genes_from_config(genes: dict | None) -> tuple:
+    """``plasticity.D.genes`` (name -> {range: [low, high], sigma: s}) as rule genes."""
+    genes_out = []
+    for name, spec in (genes or {}).items():
+        if not isinstance(spec, dict):
+            raise ValueError(
+                f"plasticity.D.genes.{name}: expected {{range: [low, high], sigma: s}}"
+            )
+        genes_out.append((name, *(spec.get("range") or (None, None)), spec.get("sigma")))
+    return tuple(genes_out)
+
+
 def make_condition(name: str, task: str, **overrides) -> Condition:
-    """Condition A, B or C for ``task`` with the paper's values, any field overridable."""
+    """Condition A, B, C or D for ``task`` with the paper's values, any field overridable
+    (D also needs ``rule_genes``)."""
     if task not in TASK_PLASTICITY:
         raise ValueError(
             f"no plasticity defaults for task {task!r}; known: {sorted(TASK_PLASTICITY)}"
@@ -77,8 +139,21 @@ def make_condition(name: str, task: str, **overrides) -> Condition:
             name="C", evolved=True, eta_range=defaults["eta_range"], eta_sigma=defaults["eta_sigma"]
         ),
     }
+    base["D"] = base["C"] | {"name": "D"}
     if name not in base:
-        raise ValueError(f"unknown condition {name!r}; conditions are A, B, C")
+        raise ValueError(f"unknown condition {name!r}; conditions are A, B, C, D")
+    if "genes" in overrides:  # the config's spelling of rule_genes
+        overrides = dict(overrides)
+        genes = overrides.pop("genes")
+        if genes is not None:
+            if name != "D":
+                raise ValueError(f"plasticity.{name}.genes: only condition D has rule genes")
+            overrides["rule_genes"] = rule_genes_from_config(genes)
+    if name == "D" and not overrides.get("rule_genes"):
+        raise ValueError(
+            "condition D co-evolves the rule's parameters: set plasticity.D.genes, e.g. "
+            "plasticity.D.genes={A: {range: [-1, 1], sigma: 0.1}}"
+        )
     fields = base[name] | {
         k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items() if v is not None
     }

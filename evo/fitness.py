@@ -15,6 +15,7 @@ import numpy as np
 from ..development import Genome, grow_network
 from ..development.grow import DevelopmentLimitError
 from ..evaluation.evaluator import Episodes, Points, evaluate
+from ..plasticity.rules import get_rule
 
 
 @dataclass(frozen=True)
@@ -44,10 +45,16 @@ FAILED = {"fitness": 0.0, "mean_reward": None, "n_neurons": 0, "n_edges": 0, "ev
 """The result of an individual that cannot be evaluated (e.g. over the development limits)."""
 
 
-def network_fitness(task: FitnessTask, net, eta: float, decay: float) -> dict[str, Any]:
+def network_fitness(
+    task: FitnessTask, net, eta: float, decay: float, params: dict | None = None
+) -> dict[str, Any]:
     """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of a network record
-    at one plasticity point, whatever encoding produced it."""
-    ev = evaluate(net, task.episodes(), Points.one(eta, decay))
+    at one plasticity point (eta, lambda and the rule's named parameters ``params``, the
+    rule's defaults for the others), whatever encoding produced it."""
+    point = Points.one(eta, decay)
+    if params:
+        point = Points(point.eta, point.decay, point.protocol, params)
+    ev = evaluate(net, task.episodes(), point)
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {
         "fitness": float(ev.fitness(task.task)[0]),
@@ -59,13 +66,16 @@ def network_fitness(task: FitnessTask, net, eta: float, decay: float) -> dict[st
 
 
 def individual_fitness(task: FitnessTask, individual: dict[str, Any]) -> dict[str, Any]:
-    """:func:`network_fitness` of a MorphoNAS individual (genome, eta, decay)."""
+    """:func:`network_fitness` of a MorphoNAS individual (genome, eta, decay, params)."""
     spec = task.episodes().spec
     try:
-        net = grow_network(Genome.from_dict(individual["genome"]), spec.obs_dim, spec.n_actions)
+        genome = Genome.from_dict(individual["genome"])
+        net = grow_network(genome, spec.obs_dim, spec.n_actions, get_rule(task.rule).needs_dominant)
     except DevelopmentLimitError:  # a failed individual scores 0 (spec section 7)
         return dict(FAILED)
-    return network_fitness(task, net, individual["eta"], individual["decay"])
+    return network_fitness(
+        task, net, individual["eta"], individual["decay"], individual.get("params")
+    )
 
 
 def fitness_batch(task: FitnessTask, individuals: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -1,7 +1,8 @@
 """DEAP types and a toolbox per condition.
 
 An individual is a MorphoNAS genome (its 54 genes for 3 morphogens, more for more) plus,
-in condition C, the two co-evolved genes eta and lambda: 56 genes. The registered
+in condition C, the two co-evolved genes eta and lambda: 56 genes; in condition D also the
+rule's co-evolved named parameters (``params``), after eta and lambda. The registered
 operators take an explicit ``numpy.random.Generator`` (the generation's), so a run is a
 pure function of its seed:
 
@@ -35,16 +36,21 @@ from .conditions import Condition
 
 
 class MorphoIndividual:
-    """Genome + plasticity genes; ``fitness`` is added by DEAP's creator."""
+    """Genome + plasticity genes (eta, lambda and, in condition D, the rule's named
+    parameters ``params``); ``fitness`` is added by DEAP's creator."""
 
-    def __init__(self, genome: Genome, eta: float = 0.0, decay: float = 0.0):
+    def __init__(
+        self, genome: Genome, eta: float = 0.0, decay: float = 0.0, params: dict | None = None
+    ):
         self.genome = genome
         self.eta = float(eta)
         self.decay = float(decay)
+        self.params = {str(k): float(v) for k, v in (params or {}).items()}
 
     def key(self) -> str:
         """The individual's identity: the genome and its plasticity, exactly."""
-        text = json.dumps([self.genome.to_dict(), self.eta, self.decay])
+        plasticity = [self.eta, self.decay] + ([self.params] if self.params else [])
+        text = json.dumps([self.genome.to_dict(), *plasticity])
         return hashlib.sha1(text.encode()).hexdigest()
 
     def cache_key(self) -> str:
@@ -53,10 +59,16 @@ class MorphoIndividual:
         Coarser than :meth:`key`; the GA keeps its collisions, as the published runs did.
         (+ 0.0 makes -0.0 and 0.0 one key, as they are one dict key in the reference.)"""
         digest = hashlib.sha256(self.genome.reference_bytes()).hexdigest()
-        return f"{digest}:{round(self.eta, 8) + 0.0!r}:{round(self.decay, 8) + 0.0!r}"
+        key = f"{digest}:{round(self.eta, 8) + 0.0!r}:{round(self.decay, 8) + 0.0!r}"
+        for name, value in self.params.items():  # condition D's genes, the same way
+            key += f":{name}={round(value, 8) + 0.0!r}"
+        return key
 
     def to_dict(self) -> dict[str, Any]:
-        return {"genome": self.genome.to_dict(), "eta": self.eta, "decay": self.decay}
+        data = {"genome": self.genome.to_dict(), "eta": self.eta, "decay": self.decay}
+        if self.params:
+            data["params"] = dict(self.params)
+        return data
 
     def __repr__(self) -> str:
         return (
@@ -70,13 +82,16 @@ if not hasattr(creator, "MorphoIndividual"):
     creator.create("MorphoIndividual", MorphoIndividual, fitness=creator.FitnessMax)
 
 
-def make_individual(genome: Genome, eta: float = 0.0, decay: float = 0.0):
-    return creator.MorphoIndividual(genome, eta, decay)
+def make_individual(genome: Genome, eta: float = 0.0, decay: float = 0.0, params=None):
+    return creator.MorphoIndividual(genome, eta, decay, params)
 
 
 def individual_from_dict(data: dict[str, Any]):
     ind = make_individual(
-        Genome.from_dict(data["genome"]), data.get("eta", 0.0), data.get("decay", 0.0)
+        Genome.from_dict(data["genome"]),
+        data.get("eta", 0.0),
+        data.get("decay", 0.0),
+        data.get("params"),
     )
     if data.get("fitness") is not None:
         ind.fitness.values = (float(data["fitness"]),)
@@ -148,7 +163,7 @@ def make_toolbox(
         if condition.evolved:
             eta = rng.uniform(*condition.eta_range)
             decay = rng.uniform(*condition.decay_range)
-            return make_individual(genome, eta, decay)
+            return make_individual(genome, eta, decay, condition.initial_rule_params(rng))
         return make_individual(genome, condition.eta, condition.decay)
 
     def population(rng: np.random.Generator, n: int):
@@ -162,7 +177,8 @@ def make_toolbox(
         if condition.evolved:  # each plasticity gene from a random parent
             eta = (a if rng.random() < 0.5 else b).eta
             decay = (a if rng.random() < 0.5 else b).decay
-            return make_individual(genome, eta, decay)
+            params = condition.inherit_rule_params(a.params, b.params, rng)
+            return make_individual(genome, eta, decay, params)
         return make_individual(genome, condition.eta, condition.decay)
 
     def mutate_individual(ind, rng: np.random.Generator):
@@ -171,7 +187,7 @@ def make_toolbox(
         else:
             genome = _vector_mutation(ind.genome, rng, ops)
         eta, decay = condition.mutate_plasticity(ind.eta, ind.decay, rng)
-        return make_individual(genome, eta, decay)
+        return make_individual(genome, eta, decay, condition.mutate_rule_params(ind.params, rng))
 
     toolbox.register("individual", individual)
     toolbox.register("population", population)

@@ -67,6 +67,7 @@ class Rule:
     defaults: tuple[float, ...] = ()
     reward_beta: str | None = None  # the parameter of the running reward mean, if any
     check: Any = None  # check(values: dict name -> array) raises on refused values
+    needs_dominant: bool = False  # reads each edge source's dominant morphogen (tag)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -305,10 +306,12 @@ def register_general_rule(
     params: dict[str, float],
     reward_beta: str | None = None,
     check: Any = None,
+    needs_dominant: bool = False,
 ) -> Rule:
     """Make a general rule (signature above) available as ``rule=name`` with the named
     parameters ``params`` (name -> default; ``w_max`` is added). ``reward_beta`` names the
-    parameter the kernel's running reward mean uses; ``check(values)`` may refuse values."""
+    parameter the kernel's running reward mean uses; ``check(values)`` may refuse values;
+    ``needs_dominant``: the rule reads ``tag`` (networks must carry ``dominant``)."""
     if not hasattr(kernel, "py_func"):
         raise TypeError(f"rule {name!r}: the kernel must be a numba.njit function")
     names = tuple(params) + ("w_max",)
@@ -325,6 +328,7 @@ def register_general_rule(
         defaults=defaults,
         reward_beta=reward_beta,
         check=check,
+        needs_dominant=needs_dominant,
     )
     RULES[name] = rule
     return rule
@@ -338,6 +342,7 @@ register_general_rule(
     morphogen_signed_numpy,
     {f"g{k}": 1.0 for k in range(MAX_MORPHOGEN_GAINS)},
     check=_check_gains,
+    needs_dominant=True,
 )
 register_general_rule(
     "modulated",

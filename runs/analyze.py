@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
@@ -70,31 +71,14 @@ def analyze_sweeps(
     if len(tasks) != 1:
         raise UsageError(f"sweeps of different tasks cannot be analysed together: {tasks}")
     task = task or tasks.pop()
-    frames = {name: load_sweep(d, raw=task == "acrobot") for name, d in dirs.items()}
-    sources = {}
-    for name, m in manifests.items():
-        imported = m["settings"].get("imported")
-        if imported:
-            sources[name] = (
-                f"the published file(s) {', '.join(imported['files'])} "
-                f"({imported['format']}, sha256 {imported['sha256'][:12]}...)"
-            )
-    pool_frames = {role: read_parts(p) for role, p in (pools or {}).items()}
-    roles = dict(roles or {})
-    control_sweeps = _names(roles.pop("controls", None))
-    paired = {k: v for k, v in pool_frames.items() if k in ("developmental", "random")}
-    metrics = analyze(
-        frames,
-        out,
-        pools=paired or None,
-        roles=roles or None,
-        task=task,
-        n_boot=n_boot,
-        sources=sources or None,
-        **task_scale(task),
-    )
-    if len(pool_frames) > 2 or control_sweeps:
-        metrics |= controls_section(pool_frames, {n: dirs[n] for n in control_sweeps}, out, n_boot)
+    metrics = {}
+    rule_sweeps = {n: d for n, d in dirs.items() if manifests[n]["settings"].get("params")}
+    eta_sweeps = {n: d for n, d in dirs.items() if n not in rule_sweeps}
+    if eta_sweeps:
+        metrics |= _analyze_eta_sweeps(eta_sweeps, manifests, out, task, roles, pools, n_boot)
+    for i, (name, d) in enumerate(rule_sweeps.items()):  # grids over named parameters
+        nested, append = len(dirs) > 1, bool(eta_sweeps) or i > 0
+        metrics |= rule_sweep_analysis(name, d, manifests[name], out, nested, append)
     client = tracking.client_for(uri)
     exp_id = tracking.experiment_id(client, experiment)
     key = "analysis/" + "+".join(f"{n}:{manifests[n]['fingerprint'][:8]}" for n in sorted(dirs))
@@ -120,6 +104,62 @@ def analyze_sweeps(
     print(
         f"analysis of {', '.join(sorted(dirs))}: {len(metrics)} metrics; report {out / 'report.md'}"
     )
+    return metrics
+
+
+def _analyze_eta_sweeps(dirs, manifests, out, task, roles, pools, n_boot) -> dict[str, float]:
+    """Spec section 6's statistics of eta x decay sweeps (and the pools and controls)."""
+    frames = {name: load_sweep(d, raw=task == "acrobot") for name, d in dirs.items()}
+    sources = {}
+    for name, m in manifests.items():
+        imported = m["settings"].get("imported")
+        if imported:
+            sources[name] = (
+                f"the published file(s) {', '.join(imported['files'])} "
+                f"({imported['format']}, sha256 {imported['sha256'][:12]}...)"
+            )
+    pool_frames = {role: read_parts(p) for role, p in (pools or {}).items()}
+    roles = dict(roles or {})
+    control_sweeps = _names(roles.pop("controls", None))
+    paired = {k: v for k, v in pool_frames.items() if k in ("developmental", "random")}
+    metrics = analyze(
+        frames,
+        out,
+        pools=paired or None,
+        roles=roles or None,
+        task=task,
+        n_boot=n_boot,
+        sources=sources or None,
+        **task_scale(task),
+    )
+    if len(pool_frames) > 2 or control_sweeps:
+        metrics |= controls_section(pool_frames, {n: dirs[n] for n in control_sweeps}, out, n_boot)
+    return metrics
+
+
+def rule_sweep_analysis(
+    name: str, d: Path, manifest: dict, out: Path, nested: bool, append: bool
+) -> dict[str, float]:
+    """The per-parameter analysis of a grid over a rule's named parameters (oracle, regret,
+    split-half CV, harm, effect sizes, sign tests; ``evaluation.rule_analysis``), into
+    ``out`` (``out/<name>`` beside other sweeps), as MLflow metrics ``rule.<name>.*``; its
+    summary starts ``out/report.md`` or is appended to it."""
+    from ..evaluation.rule_analysis import write_rule_analysis
+
+    settings = manifest["settings"]
+    target = out / name if nested else out
+    tables = write_rule_analysis(d, target, list(settings["params"]), settings["rule"])
+    summary = tables["summary"].iloc[0]
+    metrics = {
+        f"rule.{name}.{k}": float(v)
+        for k, v in summary.items()
+        if isinstance(v, int | float | np.number) and np.isfinite(v)
+    }
+    for r in tables["signs"].itertuples():
+        metrics[f"rule.{name}.sign_test_p.{r.parameter}"] = float(r.sign_test_p)
+    report = out / "report.md"
+    text = (target / "rule_report.md").read_text()
+    report.write_text((report.read_text() + "\n" if append else "") + text)
     return metrics
 
 

@@ -24,6 +24,7 @@ from ..evo.conditions import Condition, make_condition
 from ..evo.executors import EXECUTORS, make_executor
 from ..evo.fitness import FitnessTask, individual_fitness
 from ..evo.toolbox import GenomeShape, Operators, make_toolbox
+from ..plasticity.rules import get_rule
 from . import tracking
 from .errors import UsageError
 from .progress import CampaignProgress
@@ -81,7 +82,7 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
         task = task_spec(cfg.task.name)
         conditions = [str(c) for c in cfg.conditions]
         if not conditions:
-            raise ValueError("conditions must list at least one of A, B, C")
+            raise ValueError("conditions must list at least one of A, B, C, D")
         seeds = [int(s) for s in cfg.seeds]
         if not seeds:
             raise ValueError("seeds must list at least one run seed")
@@ -124,6 +125,11 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
         from ..evo.encodings.runner import check_run, encoding_settings
 
         encoding = str(cfg.get("encoding", "morphonas"))
+        if encoding != "morphonas" and get_rule(fitness.rule).needs_dominant:
+            raise ValueError(
+                f"rule {fitness.rule!r} reads each neuron's dominant morphogen, which only "
+                f"MorphoNAS development has; encoding={encoding} cannot run it"
+            )
         enc_settings = encoding_settings(
             encoding,
             OmegaConf.to_container(cfg.neat) if "neat" in cfg else None,
@@ -140,6 +146,8 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
                     f"the rule's domain; got decay {condition.decay}, "
                     f"decay_range {list(condition.decay_range)}"
                 )
+            if condition.rule_genes:
+                check_rule_genes(condition, fitness.rule, encoding)
             if enc_settings is not None:
                 check_run(encoding, enc_settings, task.name, ga, condition)
             specs += [
@@ -151,6 +159,21 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
     if len({s.key for s in specs}) != len(specs):
         raise UsageError("conditions and seeds must not repeat")
     return specs
+
+
+def check_rule_genes(condition: Condition, rule: str, encoding: str) -> None:
+    """Condition D's genes must be parameters of the campaign's rule, valid at both ends of
+    their ranges (so no individual can be refused mid-run)."""
+    from ..plasticity.rules import rule_values
+
+    if encoding != "morphonas":
+        raise ValueError(f"condition {condition.name} (rule genes) runs with encoding=morphonas")
+    names = condition.rule_gene_names
+    for end in (1, 2):
+        try:
+            rule_values(rule, {g[0]: g[end] for g in condition.rule_genes}, 1)
+        except ValueError as exc:
+            raise ValueError(f"plasticity.{condition.name}.genes {list(names)}: {exc}") from None
 
 
 def write_artifacts(spec: RunSpec, result, directory: Path) -> list[Path]:

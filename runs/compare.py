@@ -18,7 +18,10 @@ the statistics of spec section 7 as the published numbers were computed
   (k = #eta < 0 of n = #eta != 0), the eta trajectories (median and 25/75 percentiles of
   ``best_eta`` and ``mean_eta`` per generation);
 * the final bests' neuron and connection counts with uncorrected Mann-Whitney tests;
-* how often the best eta's sign changed after the top fitness was first reached.
+* how often the best eta's sign changed after the top fitness was first reached;
+* condition D (EXTENSIONS.md E2): eta as for C, and each co-evolved rule parameter X
+  (``best_rule.X``) the same way: final best values with the sign test, how often the
+  sign changed after the top fitness, trajectories.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ from .figures import band_plot  # noqa: E402
 
 CURVES = ("best_fitness", "median_fitness", "best_eta", "mean_eta")
 FINAL = ("best_fitness", "best_neurons", "best_edges", "best_eta", "best_decay", "best_reward")
+EVOLVED = ("C", "D")  # the conditions whose eta and lambda are genes
+RULE_GENE = "best_rule."  # condition D's per-generation metrics: best_rule.X, mean_rule.X
 
 
 def load_campaign(uri: str, experiment: str) -> tuple[pd.DataFrame, dict[str, dict]]:
@@ -64,8 +69,10 @@ def load_campaign(uri: str, experiment: str) -> tuple[pd.DataFrame, dict[str, di
             "run_id": run.info.run_id,
         }
         row |= {m: run.data.metrics.get(m, np.nan) for m in FINAL}
+        genes = sorted(m for m in run.data.metrics if m.startswith(RULE_GENE))
+        row |= {m: run.data.metrics[m] for m in genes}
         curves[key] = {}
-        for metric in CURVES:
+        for metric in (*CURVES, *genes, *(g.replace("best_", "mean_", 1) for g in genes)):
             history = sorted(
                 client.get_metric_history(run.info.run_id, metric), key=lambda m: m.step
             )
@@ -224,11 +231,13 @@ def sign_change_table(curves: dict, by_condition: dict[str, list]) -> pd.DataFra
     return pd.DataFrame(rows, columns=["condition", "runs", "has_eta", "sign_changed"])
 
 
-def eta_trajectory(curves: dict, keys: list) -> pd.DataFrame:
+def eta_trajectory(
+    curves: dict, keys: list, metrics: tuple[str, ...] = ("best_eta", "mean_eta")
+) -> pd.DataFrame:
     """Per generation: median and 25 / 75 percentiles over runs of ``best_eta`` and
-    ``mean_eta`` (the published eta trajectory)."""
+    ``mean_eta`` (the published eta trajectory), or of other ``metrics``."""
     out = {}
-    for metric in ("best_eta", "mean_eta"):
+    for metric in metrics:
         stack = _stack(curves, keys, metric)
         if stack.size == 0:
             continue
@@ -238,6 +247,43 @@ def eta_trajectory(curves: dict, keys: list) -> pd.DataFrame:
     t = pd.DataFrame(out)
     t.insert(0, "generation", np.arange(len(t)))
     return t
+
+
+def rule_gene_names(table: pd.DataFrame) -> list[str]:
+    """The co-evolved rule parameters of a campaign (condition D), by name."""
+    return sorted(c[len(RULE_GENE) :] for c in table.columns if c.startswith(RULE_GENE))
+
+
+def rule_gene_table(table: pd.DataFrame, curves: dict, by_condition: dict) -> pd.DataFrame:
+    """Per condition with rule genes and per parameter X: the sign test of the final best
+    values (k = #X < 0 of n = #X != 0), their median, and in how many runs the best X's
+    sign changed after the top fitness was first reached."""
+    rows = []
+    for name in rule_gene_names(table):
+        metric = RULE_GENE + name
+        for cond, keys in by_condition.items():
+            values = table.loc[table.condition == cond, metric].to_numpy(dtype=np.float64)
+            if not np.isfinite(values).any():
+                continue
+            test = sign_test(values)
+            changed = sum(
+                sign_changed_after_top(curves[k]["best_fitness"], curves[k][metric])
+                for k in keys
+                if metric in curves[k]
+            )
+            rows.append(
+                {
+                    "condition": cond,
+                    "parameter": name,
+                    "runs": test["runs"],
+                    "negative": test["negative"],
+                    "positive": test["positive"],
+                    "sign_test_p": test["p"],
+                    "median": test["median_eta"],
+                    "sign_changed": int(changed),
+                }
+            )
+    return pd.DataFrame(rows)
 
 
 def _stack(curves: dict, keys, metric: str) -> np.ndarray:
@@ -327,9 +373,14 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
         [t for col in ("best_neurons", "best_edges") for t in mann_whitney(table, col)]
     )
     signs = sign_change_table(curves, by_condition)
-    evolved = table[table.condition == "C"]
-    eta_test = sign_test(evolved["best_eta"].to_numpy()) if not evolved.empty else None
-    trajectory = eta_trajectory(curves, by_condition["C"]) if not evolved.empty else None
+    evolved_conditions = [c for c in EVOLVED if c in by_condition]
+    eta_tests = {
+        c: sign_test(table.loc[table.condition == c, "best_eta"].to_numpy())
+        for c in evolved_conditions
+    }
+    trajectories = {c: eta_trajectory(curves, by_condition[c]) for c in evolved_conditions}
+    genes = rule_gene_names(table)
+    gene_table = rule_gene_table(table, curves, by_condition)
 
     figures = []
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -345,17 +396,28 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
     fig.savefig(figures[-1], dpi=130)
     plt.close(fig)
 
-    if not evolved.empty:
+    if evolved_conditions:
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        keys = by_condition["C"]
         for ax, metric, title in (
             (axes[0], "best_eta", "best individual's eta"),
             (axes[1], "mean_eta", "population mean eta"),
         ):
-            band_plot(ax, {"C": _stack(curves, keys, metric)}, "eta", title)
+            bands = {c: _stack(curves, by_condition[c], metric) for c in evolved_conditions}
+            band_plot(ax, bands, "eta", title)
             ax.axhline(0.0, color="red", ls="--", lw=0.8)
         fig.tight_layout()
         figures.append(out / "eta_trajectories.png")
+        fig.savefig(figures[-1], dpi=130)
+        plt.close(fig)
+    if genes:
+        fig, axes = plt.subplots(1, len(genes), figsize=(3.6 * len(genes), 3.6), squeeze=False)
+        gene_conditions = sorted(gene_table["condition"].unique())
+        for ax, name in zip(axes[0], genes, strict=True):
+            bands = {c: _stack(curves, by_condition[c], RULE_GENE + name) for c in gene_conditions}
+            band_plot(ax, bands, name, f"best individual's {name}")
+            ax.axhline(0.0, color="red", ls="--", lw=0.8)
+        fig.tight_layout()
+        figures.append(out / "rule_gene_trajectories.png")
         fig.savefig(figures[-1], dpi=130)
         plt.close(fig)
 
@@ -383,9 +445,16 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
         out / "generations_to_level.csv",
         out / "eta_sign_changes.csv",
     ]
-    if trajectory is not None:
-        trajectory.to_csv(out / "eta_trajectory.csv", index=False)
-        csvs.append(out / "eta_trajectory.csv")
+    for cond, trajectory in trajectories.items():  # C's file keeps its published name
+        csvs.append(out / ("eta_trajectory.csv" if cond == "C" else f"eta_trajectory_{cond}.csv"))
+        trajectory.to_csv(csvs[-1], index=False)
+    if genes:
+        gene_table.to_csv(out / "rule_genes.csv", index=False)
+        csvs.append(out / "rule_genes.csv")
+        for cond in sorted(gene_table["condition"].unique()):
+            metrics = [f"{kind}{name}" for name in genes for kind in (RULE_GENE, "mean_rule.")]
+            csvs.append(out / f"rule_gene_trajectory_{cond}.csv")
+            eta_trajectory(curves, by_condition[cond], tuple(metrics)).to_csv(csvs[-1], index=False)
     report = out / "report.md"
     shown_signs = signs.assign(
         sign_changed=[
@@ -420,20 +489,37 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
             {"condition": "condition", "runs": "runs", "sign_changed": "sign changed / runs"},
         ),
     ]
-    if eta_test:
+    for cond, eta_test in eta_tests.items():
+        evolved = table[table.condition == cond]
         parts += [
-            "## Evolved eta (condition C, final best of each run)\n",
+            f"## Evolved eta (condition {cond}, final best of each run)\n",
             f"{eta_test['negative']} of {eta_test['negative'] + eta_test['positive']} runs "
             f"evolved negative (anti-Hebbian) eta; binomial sign test p = {eta_test['p']:.4g}; "
             f"median evolved eta = {eta_test['median_eta']:.4g}.\n",
             _markdown_table(evolved[["seed", "best_eta", "best_decay", "best_fitness"]]),
         ]
-    if trajectory is not None and len(trajectory):
-        last = len(trajectory) - 1
-        at = sorted({0, last // 4, last // 2, 3 * last // 4, last})
+        trajectory = trajectories[cond]
+        if len(trajectory):
+            last = len(trajectory) - 1
+            at = sorted({0, last // 4, last // 2, 3 * last // 4, last})
+            parts += [
+                f"## η trajectory (condition {cond}): median and 25 / 75 percentiles over runs\n",
+                _markdown_table(trajectory.iloc[at]),
+            ]
+    if genes:
         parts += [
-            "## η trajectory (condition C): median and 25 / 75 percentiles over runs\n",
-            _markdown_table(trajectory.iloc[at]),
+            "## Co-evolved rule parameters (final best of each run)\n",
+            "Per parameter as for η: the exact two-sided binomial sign test of the final best "
+            "values (k = #negative of n = #nonzero), their median, and the runs whose best "
+            "value changed sign after the top fitness was first reached.\n",
+            _markdown_table(gene_table),
+            _markdown_table(
+                table.loc[table[RULE_GENE + genes[0]].notna(), ["condition", "seed"]].join(
+                    table[[RULE_GENE + g for g in genes]].rename(
+                        columns=lambda c: c[len(RULE_GENE) :]
+                    )
+                )
+            ),
         ]
     parts += ["## Figures\n"] + [f"![{p.stem}]({p.name})\n" for p in figures]
     report.write_text("\n".join(parts))
@@ -461,11 +547,19 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
     for r in signs.itertuples():
         if r.has_eta:
             metrics[f"eta_sign_changed_after_top.{r.condition}"] = r.sign_changed
-    if eta_test:
+    for cond, eta_test in eta_tests.items():  # C's names are the published ones
+        suffix = "" if cond == "C" else f".{cond}"
         metrics |= {
-            "eta_sign_test_p": eta_test["p"],
-            "eta_negative_runs": eta_test["negative"],
-            "eta_median": eta_test["median_eta"],
+            f"eta_sign_test_p{suffix}": eta_test["p"],
+            f"eta_negative_runs{suffix}": eta_test["negative"],
+            f"eta_median{suffix}": eta_test["median_eta"],
+        }
+    for r in gene_table.itertuples():
+        metrics |= {
+            f"rule.{r.parameter}.sign_test_p.{r.condition}": r.sign_test_p,
+            f"rule.{r.parameter}.negative_runs.{r.condition}": r.negative,
+            f"rule.{r.parameter}.median.{r.condition}": r.median,
+            f"rule.{r.parameter}.sign_changed_after_top.{r.condition}": r.sign_changed,
         }
     metrics = {k: float(v) for k, v in metrics.items() if v is not None and np.isfinite(v)}
     if metrics:

@@ -7,8 +7,9 @@ import sys
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from ..development import Genome, GenomeError, Network, controller_network
-from ..development.grow import DevelopmentLimits, develop
+from ..development import Genome, GenomeError, Network
+from ..development.dominant import develop_with_dominant
+from ..development.grow import DevelopmentLimits
 from ..envs.tasks import TaskSpec, task_spec
 from ..fileio import atomic_write
 from .errors import UsageError
@@ -44,10 +45,11 @@ def limits_of(cfg: DictConfig) -> DevelopmentLimits:
 
 
 def grow(genome: Genome, spec: TaskSpec, limits: DevelopmentLimits) -> Network:
-    """``genome``'s controller for the task. Over ``limits``, or needing more memory than
-    there is, it raises a GenomeError (an error line) instead of stopping the command."""
+    """``genome``'s controller for the task, with each neuron's dominant morphogen. Over
+    ``limits``, or needing more memory than there is, it raises a GenomeError (an error
+    line) instead of stopping the command."""
     try:
-        return controller_network(develop(genome, limits), spec.obs_dim, spec.n_actions)
+        return develop_with_dominant(genome, spec.obs_dim, spec.n_actions, limits)
     except MemoryError:
         raise GenomeError(
             f"out of memory developing this genome (a {genome.size_x} x {genome.size_y} grid, "

@@ -19,7 +19,6 @@ from ..development import GenomeError
 from ..envs.tasks import task_spec
 from ..evaluation.evaluator import Episodes, Points, check_network_fits, evaluate
 from ..fileio import atomic_write
-from ..plasticity.morphogens import develop_with_dominant
 from .develop import grow, limits_of
 from .errors import UsageError
 from .records import (
@@ -140,10 +139,7 @@ def evaluate_command(cfg: DictConfig) -> int:
         for index, (line, record) in enumerate(progress):
             try:
                 genome = genome_of(record)
-                if episodes.rule == "morphogen_signed":  # needs each neuron's dominant morphogen
-                    net = develop_with_dominant(genome, spec.obs_dim, spec.n_actions, limits)
-                else:
-                    net = grow(genome, spec, limits)
+                net = grow(genome, spec, limits)
                 check_network_fits(net, spec)  # too few outputs for the action space
                 line_episodes, line_points = line_settings(record, episodes, points, cfg.protocol)
                 ev = evaluate(net, line_episodes, line_points)

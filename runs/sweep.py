@@ -305,14 +305,7 @@ def sweep_command(cfg: DictConfig) -> int:
         f"sweep {cfg.name}: {len(records)} networks, {n_rows} rows in {cfg.out} "
         f"({ran} of {len(jobs)} parts computed now, {seconds:.1f} s)"
     )
-    if cfg.analyze and spec.params:
-        # a grid over a rule's named parameters: the per-parameter analysis (oracle,
-        # regret, split-half CV, harm, effect sizes, sign tests), not the eta x decay one
-        from ..evaluation.rule_analysis import write_rule_analysis
-
-        write_rule_analysis(Path(cfg.out), Path(cfg.analysis_out), spec.param_names, spec.rule)
-        print(f"sweep {cfg.name}: rule analysis in {cfg.analysis_out}")
-    elif cfg.analyze:
+    if cfg.analyze:  # a grid over named parameters gets the per-parameter analysis
         from .analyze import analyze_sweeps
 
         analyze_sweeps(

@@ -251,7 +251,7 @@ def test_ga_is_a_function_of_its_seed(tmp_path, ga_setup):
         ("task.name=walker", "unknown task 'walker'"),
         ("ga.population=-5", "ga.population must be >= 2"),
         ("ga.elites=20", "ga.elites must be in"),
-        ("conditions=[A,D]", "unknown condition 'D'"),
+        ("conditions=[A,E]", "unknown condition 'E'; conditions are A, B, C, D"),
         ("executor.kind=cloud", "unknown executor"),
         ("task.variant=moon", "unknown variant 'moon'"),
         ("operators.mutation=magic", "unknown mutation"),

@@ -78,7 +78,7 @@ def test_dominant_morphogen_ties_go_to_the_lowest_index():
     from types import SimpleNamespace
 
     import numpy as np
-    from morphoplast.plasticity.morphogens import dominant_of_state
+    from morphoplast.development.dominant import dominant_of_state
 
     m = np.zeros((3, 2, 2))
     m[:, 0, 0] = [0.1, 0.5, 0.5]  # tie 1/2 -> 1
@@ -91,7 +91,7 @@ def test_dominant_morphogen_ties_go_to_the_lowest_index():
 def test_develop_with_dominant_is_the_developed_network():
     import numpy as np
     from morphoplast.development import grow_network
-    from morphoplast.plasticity.morphogens import develop_with_dominant
+    from morphoplast.development.dominant import develop_with_dominant
     from morphoplast.runs.records import genome_of
 
     genome = genome_of(load_golden("cartpole_networks")[0]["genome"])
@@ -99,3 +99,40 @@ def test_develop_with_dominant_is_the_developed_network():
     assert np.array_equal(a.pre, b.pre) and np.array_equal(a.post, b.post)
     assert np.array_equal(a.weight, b.weight) and np.array_equal(a.inputs, b.inputs)
     assert b.dominant.shape == (a.n_neurons,) and b.dominant.max() < genome.num_morphogens
+
+
+def test_develop_records_carry_the_dominant_morphogen(tmp_path):
+    import numpy as np
+    from morphoplast.development import Network, grow_network
+    from morphoplast.runs.records import genome_of
+
+    golden = load_golden("cartpole_networks")[:3]
+    genomes = tmp_path / "genomes.jsonl"
+    genomes.write_text("".join(json.dumps({"genome": g["genome"]}) + "\n" for g in golden))
+    out = tmp_path / "nets.jsonl"
+    assert main(["develop", f"input={genomes}", f"out={out}"]) == 0
+    for line, g in zip(_rows(out), golden, strict=True):
+        want = grow_network(genome_of(g["genome"]), 4, 2, dominant=True)
+        assert line["dominant"] == want.dominant.tolist()
+        assert line["edges"] == g["edges"]  # still the published network
+        back = Network.from_record(line, 4, 2)
+        assert np.array_equal(back.dominant, want.dominant)
+    with pytest.raises(ValueError, match="one morphogen index >= 0 per neuron"):
+        Network.from_record(line | {"dominant": [0, 1]}, 4, 2)
+
+
+def test_a_campaign_runs_morphogen_signed_on_developed_networks():
+    """The GA develops with the dominant morphogen when the rule reads it: at gains 1 the
+    fitness is the published rule's; mixed gains change it."""
+    from morphoplast.evo.fitness import FitnessTask, individual_fitness
+    from morphoplast.runs.records import genome_of
+
+    signed, published = FitnessTask("cartpole", rule="morphogen_signed"), FitnessTask("cartpole")
+    differs = 0
+    for record in load_golden("cartpole_networks")[:3]:
+        ind = {"genome": genome_of(record["genome"]).to_dict(), "eta": 0.1, "decay": 0.01}
+        got = individual_fitness(signed, ind)
+        assert got == individual_fitness(published, ind)
+        mixed = individual_fitness(signed, ind | {"params": {"g0": -1.0, "g2": 0.5}})
+        differs += mixed["fitness"] != got["fitness"]
+    assert differs > 0

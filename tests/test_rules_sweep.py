@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from mlflow.tracking import MlflowClient
 from morphoplast.runs.cli import main
 from morphoplast.runs.parts import read_manifest
 
@@ -58,6 +59,21 @@ def test_abcd_sweep_through_the_rule_analysis(pool_dir, tmp_path):
     assert set(signs.parameter) == {"eta", "B"}
     assert (analysis / "rule_report.md").exists()
     json.dumps(read_manifest(out))  # the manifest stays JSON
+
+    # `morphoplast analyze` on the same sweep: the same tables, and MLflow metrics
+    again, uri = tmp_path / "again", f"sqlite:///{tmp_path / 'a.db'}"
+    assert main(["analyze", f"sweep={out}", f"out={again}", f"tracking_uri={uri}"]) == 0
+    for name in ("summary", "effects", "signs"):
+        got = pd.read_csv(again / f"rule_{name}.csv")
+        pd.testing.assert_frame_equal(got, pd.read_csv(analysis / f"rule_{name}.csv"))
+    assert "Rule sweep: abcd" in (again / "report.md").read_text()
+    client = MlflowClient(tracking_uri=uri)
+    (run,) = client.search_runs(
+        [e.experiment_id for e in client.search_experiments()], "tags.analysis = 'true'"
+    )
+    metrics = run.data.metrics
+    assert metrics[f"rule.{out.name}.oracle_gain"] == pytest.approx(summary.oracle_gain)
+    assert f"rule.{out.name}.sign_test_p.B" in metrics
 
 
 def test_a_parameter_the_rule_does_not_have_stops_the_sweep(pool_dir, tmp_path):

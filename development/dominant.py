@@ -1,18 +1,20 @@
-"""Each neuron's dominant morphogen (EXTENSIONS.md E2, ``morphogen_signed``).
+"""Each neuron's dominant morphogen (EXTENSIONS.md E2, read by ``morphogen_signed``).
 
 The dominant morphogen of a neuron is the argmax of the morphogen concentrations of its
 grid cell at the end of development (ties -> lowest index). Development itself is not
 changed: :func:`develop_with_dominant` grows the genome once (``develop_snapshots`` with
 the last step as its only snapshot, the same arithmetic as ``develop``) and returns the
-controller network with a ``dominant`` array attached (state order = ascending ids).
+controller network with its ``dominant`` field set (state order = ascending ids).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from ..development.grow import DEFAULT_LIMITS, develop_snapshots
-from ..development.network import Network, controller_network
+from .grow import DEFAULT_LIMITS, develop_snapshots
+from .network import Network, controller_network
 
 
 def dominant_of_state(state, neuron_ids: np.ndarray) -> np.ndarray:
@@ -29,8 +31,7 @@ def with_dominant(net: Network, dominant) -> Network:
     dominant = np.asarray(dominant, dtype=np.int64)
     if dominant.shape != (net.n_neurons,):
         raise ValueError(f"dominant has {dominant.size} entries for {net.n_neurons} neurons")
-    object.__setattr__(net, "dominant", dominant)
-    return net
+    return replace(net, dominant=dominant)
 
 
 def develop_with_dominant(genome, input_dim: int, output_dim: int, limits=DEFAULT_LIMITS):
