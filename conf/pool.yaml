@@ -13,7 +13,7 @@ n_seeds: null         # sample seeds start_seed .. start_seed + n_seeds - 1 (nul
 n_valid: null         # ... or sample seeds in order until this many networks are valid
 growth_steps: 200
 morphogens: 3
-min_neurons: 6
+min_neurons: null      # null: 6 for the published CartPole / Acrobot pools, else the task's minimum (inputs + outputs)
 min_edges: 5
 episodes: 20          # baseline on reset seeds seed .. seed + episodes - 1
 chunk: 500            # seeds per Parquet part (the unit of resume)

@@ -36,9 +36,9 @@ from .progress import ChunkProgress
 from .schema import POOL_SCHEMA
 
 # The published pools: network i is the genome of seed start + i on this grid.
-PUBLISHED = {
-    "cartpole": {"start_seed": 3_000_000, "size": 10},
-    "acrobot": {"start_seed": 5_000_000, "size": 20},
+PUBLISHED = {  # spec section 6: both published pools keep networks of >= 6 neurons
+    "cartpole": {"start_seed": 3_000_000, "size": 10, "min_neurons": 6},
+    "acrobot": {"start_seed": 5_000_000, "size": 20, "min_neurons": 6},
 }
 DEFAULT_SEEDS = 1000  # n_seeds when neither n_seeds nor n_valid is given
 
@@ -306,8 +306,11 @@ def pool_command(cfg: DictConfig) -> int:
         elif cfg.input:
             writer, jobs = _import_jobs(cfg, out, limits)
         else:
-            task = task_spec(cfg.task).name
-            published = PUBLISHED.get(task, {"start_seed": 0, "size": 10})
+            task_def = task_spec(cfg.task)
+            task = task_def.name
+            # other tasks: the smallest network the task can evaluate (inputs + outputs)
+            unpublished = {"start_seed": 0, "size": 10, "min_neurons": task_def.min_neurons}
+            published = PUBLISHED.get(task, unpublished)
             start = published["start_seed"] if cfg.start_seed is None else int(cfg.start_seed)
             size_x = published["size"] if cfg.size_x is None else int(cfg.size_x)
             size_y = published["size"] if cfg.size_y is None else int(cfg.size_y)
@@ -323,7 +326,7 @@ def pool_command(cfg: DictConfig) -> int:
                 size_y,
                 int(cfg.growth_steps),
                 int(cfg.morphogens),
-                int(cfg.min_neurons),
+                published["min_neurons"] if cfg.min_neurons is None else int(cfg.min_neurons),
                 int(cfg.min_edges),
                 int(cfg.episodes),
                 int(cfg.chunk),

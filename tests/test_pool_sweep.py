@@ -52,6 +52,26 @@ def test_pool_regenerates_the_published_genomes(pool_dir):
         assert row.stratum == r["stratum"]
 
 
+def test_pool_minimum_size_follows_the_task(pool_dir, tmp_path):
+    """The published pools keep >= 6 neurons; another task's pool keeps the networks it can
+    evaluate (LunarLander: 8 inputs + 4 outputs), unless min_neurons is given."""
+    from morphoplast.development import grow_network
+    from morphoplast.runs.parts import read_manifest
+
+    assert read_manifest(pool_dir)["settings"]["min_neurons"] == 6
+    out = tmp_path / "lunar"
+    args = ["pool", "task=lunarlander", "n_seeds=40", "episodes=1", "executor=serial"]
+    assert main([*args, f"out={out}"]) == 0
+    assert read_manifest(out)["settings"]["min_neurons"] == 12
+    kept = pd.read_parquet(out)
+    nets = [grow_network(random_genome(s, 10, 10), 8, 4) for s in range(40)]
+    valid = [s for s, n in enumerate(nets) if n.n_neurons >= 12 and n.n_edges >= 5]
+    assert sorted(kept.seed) == valid
+    assert any(6 <= n.n_neurons < 12 and n.n_edges >= 5 for n in nets)
+    assert main([*args, "min_neurons=6", f"out={tmp_path / 'lunar6'}"]) == 0
+    assert len(pd.read_parquet(tmp_path / "lunar6")) > len(kept)
+
+
 def test_pool_strata_follow_the_baseline(pool_dir):
     pool = pd.read_parquet(pool_dir)
     bounds = [
