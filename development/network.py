@@ -5,9 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numba
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,13 +112,40 @@ class Network:
 
 
 def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:
-    """Longest finite shortest-path length (in edges) over ordered pairs; 0 with no edges."""
+    """Longest finite shortest-path length (in edges) over ordered pairs; 0 with no edges.
+    (A breadth-first search from every neuron; scipy's csgraph gives the same, but costs
+    0.3 s of import in every command.)"""
     if pre.size == 0:
         return 0
-    graph = csr_matrix((np.ones(pre.size), (pre, post)), shape=(n, n))
-    dist = shortest_path(graph, method="D", directed=True, unweighted=True)
-    finite = dist[np.isfinite(dist)]
-    return int(finite.max()) if finite.size else 0
+    pre = np.asarray(pre, dtype=np.int64)
+    post = np.asarray(post, dtype=np.int64)
+    order = np.argsort(pre, kind="stable")
+    starts = np.searchsorted(pre[order], np.arange(n + 1))
+    return int(_bfs_diameter(n, starts, post[order]))
+
+
+@numba.njit(cache=True)
+def _bfs_diameter(n, starts, targets):
+    """max over sources of the BFS depth (CSR adjacency: targets[starts[i]:starts[i+1]])."""
+    depth = np.empty(n, dtype=np.int64)
+    queue = np.empty(n, dtype=np.int64)
+    longest = 0
+    for source in range(n):
+        depth[:] = -1
+        depth[source] = 0
+        queue[0] = source
+        head, tail = 0, 1
+        while head < tail:
+            v = queue[head]
+            head += 1
+            for k in range(starts[v], starts[v + 1]):
+                u = targets[k]
+                if depth[u] < 0:
+                    depth[u] = depth[v] + 1
+                    longest = max(longest, depth[u])
+                    queue[tail] = u
+                    tail += 1
+    return longest
 
 
 def controller_network(conn: Connections, input_dim: int, output_dim: int) -> Network:

@@ -7,7 +7,6 @@ same :class:`~.network.Connections` (every connection event's final weight per p
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import convolve2d
 
 from .genome import Genome, shuffled
 from .network import Connections
@@ -23,6 +22,8 @@ def morphogen_roles(n: int) -> tuple[int, int, int, int, int]:
 
 
 def develop_reference(genome: Genome) -> Connections:
+    from scipy.signal import convolve2d  # (0.8 s to import: only when used)
+
     g = genome
     X, Y, n = g.size_x, g.size_y, g.num_morphogens
     div, dif, guide, conn, wgt = morphogen_roles(n)

@@ -91,3 +91,22 @@ def test_tiny_grids_develop_without_error():
         a, b = develop_reference(g), develop(g)
         assert (a.neuron_ids == b.neuron_ids).all() and (a.weight == b.weight).all()
         assert a.n_neurons <= sx * sy
+
+
+def test_hop_diameter_equals_scipys_shortest_paths():
+    """The BFS diameter (no scipy import in the commands) against csgraph's unweighted
+    Dijkstra on random directed graphs with self-loops, repeats and unreachable pairs."""
+    from morphoplast.development.network import hop_diameter
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        n = int(rng.integers(1, 60))
+        pre, post = rng.integers(0, n, (2, int(rng.integers(0, 3 * n))))
+        if pre.size == 0:
+            assert hop_diameter(n, pre, post) == 0
+            continue
+        graph = csr_matrix((np.ones(pre.size), (pre, post)), shape=(n, n))
+        dist = shortest_path(graph, method="D", directed=True, unweighted=True)
+        assert hop_diameter(n, pre, post) == int(dist[np.isfinite(dist)].max())
