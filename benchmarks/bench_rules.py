@@ -9,7 +9,9 @@ its own compiled path (``rule=None``), the others on the general lockstep kernel
 (``evaluation.rollout_rules``). Compilation is done before timing. Targets (issue 12):
 <= 1.5x for the pointwise rules (abcd, oja, morphogen_signed, w_max), <= 2x for
 modulated. Note the episode lengths differ between rules (plasticity changes behaviour),
-so the time is also reported per environment step, the fairer ratio.
+so the time is also reported per environment step, the fairer ratio. Times are the
+process's CPU time (``time.process_time``: one thread), so other load on the machine does
+not inflate them.
 """
 
 from __future__ import annotations
@@ -67,12 +69,12 @@ def main() -> None:
         evaluate(nets[0], episodes, Points([0.01], [0.0], [0], params or None))  # compile
         best, steps = np.inf, 0
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             steps = 0
             for net in nets:
                 ev = evaluate(net, episodes, points)
                 steps += int(ev.lengths.sum())
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, time.process_time() - t0)
         per_eval = best / (len(nets) * len(points))
         results[label] = (per_eval, best / steps, target)
     base_eval, base_step, _ = results["hebbian_decay"]

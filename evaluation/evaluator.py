@@ -330,7 +330,7 @@ def _split_theta(rule, theta):
 
 
 def _run_general_compiled(net, episodes, rule, etas, decays, protocols, plastic, theta, tags):
-    from .rollout_rules import rollout_points_general
+    from .rollout_rules import rollout_points_general, update_block_for
 
     spec = episodes.spec
     plan = prepare_matvec(net.n_neurons, net.post, net.pre)
@@ -343,7 +343,7 @@ def _run_general_compiled(net, episodes, rule, etas, decays, protocols, plastic,
     prog = prepare_lanes(plan)
     act_low, act_high = spec.bounds_arrays
     rollout_points_general(
-        rule.kernel, spec.code, prog.meta, prog.ops, prog.edges, w0,
+        update_block_for(rule.kernel), spec.code, prog.meta, prog.ops, prog.edges, w0,
         net.inputs.astype(np.int64), net.outputs.astype(np.int64), net.thinking_steps, etas,
         decays, protocols, plastic, theta, wmax, beta, modulatory_neuron(net), plan_tags,
         states0, obs0, params1, params2, switch, spec.max_steps, act_low, act_high, stats,

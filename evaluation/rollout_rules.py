@@ -7,8 +7,8 @@ neuron and block the sums of the pre-iteration states (a), of the outputs (b) an
 squared outputs (q) over the T iterations, keeps an eligibility per edge, the running
 reward mean rbar and the modulatory neuron's state per episode, and clips to ``w_max``.
 The published rule never comes here (``rule=None`` in :mod:`.rollout` keeps its bits and
-its on-disk cache); this kernel takes the rule as a compiled function (one compilation
-per rule and process).
+its on-disk cache); this kernel takes the rule's update (``update_block_for``: the rule
+inlined, one compilation per rule and process).
 
 Protocols: under OFF->ON the plastic part and the weights do not move before phase 2;
 the eligibility and rbar (state of the rule, not plasticity) evolve from the first step.
@@ -16,8 +16,11 @@ the eligibility and rbar (state of the rule, not plasticity) evolve from the fir
 
 from __future__ import annotations
 
+import functools
+
 import numba
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON
@@ -89,50 +92,70 @@ def _think_block_sums(
         FX, FY = FY, FX
 
 
-@numba.njit(**_JIT)
-def _update_block_general(
-    rule, n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
-    etas, lams, theta, wmax, upd, mr, mn, b, change
-):
-    """The rule on every (edge, lane) of block b; per-lane sum of |delta| (plan order).
-    Branch-free per lane (the clip and the OFF->ON mask are selects; w_max = inf never
-    clips), the lane's settings read from per-block views."""
-    change[:] = 0.0
-    q0 = b * LANES
-    l_eta = etas[q0 : q0 + LANES]
-    l_lam = lams[q0 : q0 + LANES]
-    l_theta = theta[q0 : q0 + LANES]
-    l_c = wmax[q0 : q0 + LANES].astype(F32)
-    l_upd = upd[q0 : q0 + LANES]
-    l_mr = mr[q0 : q0 + LANES]
-    l_mn = mn[q0 : q0 + LANES]
-    for k in range(n_edges):
-        post, pre = edges[2 * k], edges[2 * k + 1]
-        w0 = W0[k]
-        tag = tags[k]
-        o = eo + k * LANES
-        ow = wo + k * LANES
-        for j in range(LANES):
-            p = P[o + j]
-            p_new, e_new = rule(
-                p, EL[o + j], H[o + j], SA[xo + pre + j], SB[xo + post + j], SQ[xo + post + j],
-                W[ow + j], w0, thinking_steps, l_eta[j], l_lam[j], l_theta[j], tag, l_mr[j],
-                l_mn[j]
-            )
-            EL[o + j] = e_new
-            c = l_c[j]
-            wc = w0 + p_new
-            p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
-            u = l_upd[j]
-            delta = p_new - p
-            P[o + j] = p_new if u else p
-            W[ow + j] = W[ow + j] + delta if u else W[ow + j]
-            change[j] += abs(delta) if u else 0.0
+def rule_width(kernel) -> int:
+    """How many named parameters (``w_max`` included) the kernel's rule has: its theta."""
+    from ..plasticity.rules import GENERAL_HEBBIAN, RULES
+
+    for rule in (*RULES.values(), GENERAL_HEBBIAN):
+        if rule.kernel is kernel and rule.general:
+            return len(rule.params)
+    raise ValueError(f"{kernel} is not the kernel of a registered general rule")
+
+
+@functools.cache
+def update_block_for(rule):
+    """The rule update of a block, specialised on ``rule`` (a general rule's kernel) with the
+    rule inlined: numba inlines a copy of the rule's Python function compiled with
+    ``inline="always"`` (the same float32 operations in the same order, so the same bits),
+    so the per-lane loop is straight-line code, not a call per (edge, lane)."""
+    inlined = numba.njit(inline="always", error_model="numpy")(rule.py_func)
+    n_theta = rule_width(rule)
+
+    @numba.njit(**_JIT)
+    def update_block(
+        n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
+        etas, lams, theta, wmax, upd, mr, mn, b, change
+    ):
+        """The rule on every (edge, lane) of block b; per-lane sum of |delta| (plan order).
+        Branch-free (the clip and the OFF->ON mask are selects; w_max = inf never clips)."""
+        q0 = b * LANES
+        l_eta = etas[q0 : q0 + LANES]
+        l_lam = lams[q0 : q0 + LANES]
+        l_theta = theta[q0 : q0 + LANES]
+        l_c = wmax[q0 : q0 + LANES].astype(F32)
+        l_upd = upd[q0 : q0 + LANES]
+        l_mr = mr[q0 : q0 + LANES]
+        l_mn = mn[q0 : q0 + LANES]
+        for j in range(LANES):  # lane-major: the lane's settings (theta: a view) once
+            eta, lam, c, u = l_eta[j], l_lam[j], l_c[j], l_upd[j]
+            row = to_fixed_tuple(l_theta[j], n_theta)  # registers, not an array view
+            m_r, m_n = l_mr[j], l_mn[j]
+            total = 0.0
+            for k in range(n_edges):  # |delta| summed over edges in plan order, as before
+                post, pre = edges[2 * k], edges[2 * k + 1]
+                w0 = W0[k]
+                o = eo + k * LANES + j
+                ow = wo + k * LANES + j
+                p = P[o]
+                p_new, e_new = inlined(
+                    p, EL[o], H[o], SA[xo + pre + j], SB[xo + post + j], SQ[xo + post + j],
+                    W[ow], w0, thinking_steps, eta, lam, row, tags[k], m_r, m_n
+                )
+                EL[o] = e_new
+                wc = w0 + p_new
+                p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
+                delta = p_new - p
+                P[o] = p_new if u else p
+                W[ow] = W[ow] + delta if u else W[ow]
+                total += abs(delta) if u else 0.0
+            change[j] = total
+
+    return update_block
 
 
 @numba.njit(**_JIT)
 def _run_batch_general(
-    rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+    update, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
     params1, params2, switch_step, max_steps, act_low, act_high, stats
 ):
@@ -239,8 +262,8 @@ def _run_batch_general(
                     mn[q] = X[base + mod_neuron * LANES]
         if trace:
             for b in range(blocks):
-                _update_block_general(
-                    rule, n_edges, edges, tags, thinking_steps, W, b * WB, P, EL, H, b * EB,
+                update(
+                    n_edges, edges, tags, thinking_steps, W, b * WB, P, EL, H, b * EB,
                     w0, SA, SB, SQ, b * XB, s_eta, s_lam, s_theta, s_wmax, s_upd, mr, mn, b,
                     change
                 )
@@ -312,11 +335,12 @@ def _move(
 
 @numba.njit(**_JIT)
 def rollout_points_general(
-    rule, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
+    update, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
     plastic_points, theta, wmax, beta_index, mod_neuron, tags, states0, obs0, params1, params2,
     switch_step, max_steps, act_low, act_high, stats
 ):
-    """``rollout.rollout_points`` for a general rule: theta (P, K) the points' named
+    """``rollout.rollout_points`` for a general rule (``update``: its
+    :func:`update_block_for`): theta (P, K) the points' named
     parameters, wmax (P,), beta_index the theta column of the reward mean's rate (-1:
     none), mod_neuron the modulatory neuron's state index (-1: none), tags (E,) the
     dominant morphogen of each plan edge's source."""
@@ -336,7 +360,7 @@ def rollout_points_general(
                     ids[m] = i * n_seeds + s
                     m += 1
         _run_batch_general(
-            rule, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+            update, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
             etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
             params1, params2, switch_step, max_steps, act_low, act_high, stats
         )
