@@ -14,8 +14,9 @@ multiply-adds per second reached (the edges' products the kernel does; and the d
 N x N products the reference's ``W @ x`` does) next to this core's float32 FMA peak, the
 plain one-episode kernel and the gym oracle (real gymnasium and the NumPy controller;
 it emulates OpenBLAS's summation order in NumPy, slow for 400 neurons: a correctness
-oracle, not the published code) per environment step on the same networks, and the
-peak memory.
+oracle, not the published code) per environment step on the same networks, the
+profile breakdown of the first network's evaluation (``evaluator_profile.py``: sums, tanh,
+plasticity, physics, bookkeeping, and the roofline line), and the peak memory.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluator_profile import breakdown, print_breakdown  # noqa: E402
 from golden import load_golden  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
@@ -108,6 +111,7 @@ def main() -> None:
         print(f"  multiply-adds: {edge_macs / elapsed / 1e9:.2f} G/s on edges, "
               f"{dense_macs / elapsed / 1e9:.2f} G/s dense-equivalent "
               f"({dense_macs / elapsed / peak:.0%} of the FMA peak)")  # fmt: skip
+        print_breakdown(breakdown(nets[0], episodes, grid), peak)
         few = Points.grid([-0.01, 0.01], [0.0, 0.01])
         t_scalar, s_scalar, _, _ = run(nets, episodes, few, "scalar")
         t_lock, s_lock, _, _ = run(nets, episodes, few, "compiled")

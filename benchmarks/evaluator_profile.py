@@ -1,0 +1,220 @@
+"""Where the compiled evaluator's time goes (issue 14): a profile breakdown and a roofline.
+
+``breakdown(net, episodes, points)`` times one real ``evaluate`` call (CPU time) and, on
+the same network, each part of the lockstep rollout in isolation on one block of
+``LANES`` states and pre-activations recorded from a real episode of the network:
+
+* matrix-vector sums: ``lanes_iteration`` minus its tanh, x T per environment step;
+* tanh: the exact lane tanh of the N rows, x T;
+* plasticity: the Hebbian trace (``_think_block`` with minus without it) and the rule's
+  update (``_update_block``), plastic episodes only;
+* physics: the twin's action readout, step, observation and reward, per episode step;
+* bookkeeping and the rest: what the parts above do not explain (inputs, row flags,
+  lane refill, the last partly filled block, statistics, call set-up, and the slow
+  subnormal-safe paths the real states take more often than the recorded ones).
+
+The block counts are the evaluation's environment steps / LANES (the lane refill keeps
+the blocks full). Subnormal-dependent paths follow the real states only approximately,
+so the parts are estimates; they sum to the measured total by construction of the last.
+The roofline line: the edge multiply-adds the sums do (E x T x episode steps) per second,
+overall and inside the sums alone, against the core's float32 FMA peak.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba
+import numpy as np
+from morphoplast.envs.twin_base import env_act, env_observe, env_reward
+from morphoplast.evaluation.controller import (
+    LANES,
+    aligned_zeros,
+    lanes_iteration,
+    lanes_row_flags,
+    lanes_tanh,
+    prepare_lanes,
+    prepare_matvec,
+)
+from morphoplast.evaluation.evaluator import evaluate
+from morphoplast.evaluation.rollout import _think_block, _update_block
+
+F32 = np.float32
+
+
+@numba.njit(cache=True)
+def _time_iterations(ops, meta, W, X, Y, FX, FY, reps):
+    for _ in range(reps):
+        lanes_row_flags(X, 0, meta[0], FX, 0)
+        lanes_iteration(ops, meta, W, 0, X, 0, Y, 0, FX, FY, 0)
+    return Y[0]
+
+
+@numba.njit(cache=True)
+def _time_tanh(Y, Z, n, reps):
+    acc = 0
+    for _ in range(reps):
+        Y[: Z.size] = Z
+        for r in range(n):
+            acc |= lanes_tanh(Y, r * LANES)
+    return acc
+
+
+@numba.njit(cache=True)
+def _time_copy(Y, Z, reps):  # the refill of _time_tanh's input, subtracted
+    for _ in range(reps):
+        Y[: Z.size] = Z
+    return Y[0]
+
+
+@numba.njit(cache=True)
+def _time_think(ops, meta, edges, W, X, Y, FX, FY, H, T, trace, reps):
+    for _ in range(reps):
+        _think_block(ops, meta, edges, W, 0, X, Y, 0, FX, FY, 0, H, 0, T, trace)
+    return H[0]
+
+
+@numba.njit(cache=True)
+def _time_update(W, P, H, W0L, ETA, LAM, UPD, n, change, absd, reps):
+    for _ in range(reps):
+        _update_block(None, W, 0, P, H, W0L, ETA, LAM, UPD, 0, n, change, absd)
+    return P[0]
+
+
+@numba.njit(cache=True)
+def _time_physics(code, states0, obs0, params, low, high, outputs, steps):
+    """``steps`` twin steps driven by the rows of ``outputs`` (output states in turn),
+    restarting from the first initial state when an episode ends."""
+    state = states0[0].copy()
+    obs = obs0[0].copy()
+    act = np.empty(outputs.shape[1], dtype=F32)
+    total = 0.0
+    for t in range(steps):
+        done = env_act(code, state, outputs[t % outputs.shape[0]], act, low, high, params)
+        env_observe(code, state, obs)
+        total += env_reward(code, done, state)
+        if done:
+            state[:] = states0[0]
+    return total
+
+
+def _cpu(fn, *args, reps_arg: int) -> float:
+    """CPU seconds per repetition of ``fn(*args, reps)`` (best of 3, after a warm call)."""
+    fn(*args, 1)
+    best = np.inf
+    for _ in range(3):
+        t0 = time.process_time()
+        fn(*args, reps_arg)
+        best = min(best, time.process_time() - t0)
+    return best / reps_arg
+
+
+def recorded_states(net, episodes, plan, w0, samples: int = LANES):
+    """``samples`` (state, pre-activation) pairs of thinking iterations of a real frozen
+    episode (the first reset seed; NumPy arithmetic, close to but not the kernel's bits),
+    spread over the episode, as [row, lane] blocks: the inputs the parts are timed on."""
+    spec = episodes.spec
+    states0, obs0 = episodes.starts
+    params1, _, _ = episodes.physics
+    low, high = spec.bounds_arrays
+    dense = np.zeros((net.n_neurons, net.n_neurons), dtype=F32)
+    np.add.at(dense, (plan.post, plan.pre), w0)
+    state, obs = states0[0].copy(), obs0[0].copy()
+    x = np.zeros(net.n_neurons, dtype=F32)
+    act = np.empty(net.outputs.size, dtype=F32)
+    xs, zs = [], []
+    for _ in range(spec.max_steps):
+        x[net.inputs] = obs
+        for _ in range(net.thinking_steps):
+            z = dense @ x
+            xs.append(x.copy())
+            zs.append(z)
+            x = np.tanh(z).astype(F32)
+        done = env_act(spec.code, state, x[net.outputs].copy(), act, low, high, params1)
+        env_observe(spec.code, state, obs)
+        if done:
+            break
+    pick = np.linspace(0, len(xs) - 1, samples).astype(int)
+    xs, zs = (np.ascontiguousarray(np.stack([v[i] for i in pick], 1).ravel()) for v in (xs, zs))
+    return xs, zs
+
+
+def breakdown(net, episodes, points) -> dict:
+    """{part: seconds} of one ``evaluate(net, episodes, points)`` and the roofline figures."""
+    evaluate(net, episodes, points)  # compiled / cached
+    t0 = time.process_time()
+    ev = evaluate(net, episodes, points)
+    total = time.process_time() - t0
+    frozen = points.frozen(episodes.rule)
+    lengths = ev.lengths
+    steps_all = float(np.nansum(lengths))
+    steps_plastic = float(np.nansum(lengths[~frozen]))
+    blocks_all, blocks_plastic = steps_all / LANES, steps_plastic / LANES
+
+    plan = prepare_matvec(net.n_neurons, net.post, net.pre)
+    prog = prepare_lanes(plan)
+    meta, ops, edges = prog.meta, prog.ops, prog.edges
+    n, e, rows = int(meta[0]), int(meta[1]), int(meta[2])
+    T = net.thinking_steps
+    rng = np.random.default_rng(0)
+    w0 = net.weight.astype(F32)[plan.edge_order]
+    W = aligned_zeros((e + 1) * LANES, F32)
+    W[: e * LANES] = np.repeat(w0, LANES)
+    states, Z = recorded_states(net, episodes, plan, w0)
+    X = aligned_zeros(rows * LANES, F32)
+    X[: n * LANES] = states
+    Y = aligned_zeros(rows * LANES, F32)
+    FX, FY = np.zeros(rows, np.uint8), np.zeros(rows, np.uint8)
+    H = aligned_zeros(max(e, 1) * LANES, F32)
+
+    reps = max(1, int(2e7 / max(1, e * LANES)))
+    iteration = _cpu(_time_iterations, ops, meta, W, X.copy(), Y, FX, FY, reps_arg=reps)
+    tanh = _cpu(_time_tanh, Y, Z, n, reps_arg=reps) - _cpu(_time_copy, Y, Z, reps_arg=reps)
+    plain = _cpu(_time_think, ops, meta, edges, W, X.copy(), Y, FX, FY, H, T, False,
+                 reps_arg=max(1, reps // T))  # fmt: skip
+    traced = _cpu(_time_think, ops, meta, edges, W, X.copy(), Y, FX, FY, H, T, True,
+                  reps_arg=max(1, reps // T))  # fmt: skip
+    eb = e * LANES
+    P = aligned_zeros(eb, F32)
+    Hs = (rng.normal(0, 0.5, eb)).astype(F32)
+    update = _cpu(
+        _time_update, W.copy(), P, Hs, np.repeat(w0, LANES), np.full(eb, 0.01),
+        np.full(eb, 0.01), np.ones(eb, np.uint8), eb, np.zeros(LANES), aligned_zeros(eb, F32),
+        reps_arg=reps,
+    )  # fmt: skip
+    spec = episodes.spec
+    states0, obs0 = episodes.starts
+    params1, _, _ = episodes.physics
+    low, high = spec.bounds_arrays
+    outputs = rng.uniform(-1, 1, (1024, net.outputs.size)).astype(F32)
+    physics = _cpu(
+        _time_physics, spec.code, states0, obs0, params1, low, high, outputs,
+        reps_arg=200_000,
+    )  # fmt: skip
+    parts = {
+        "matrix-vector sums": (iteration - tanh) * T * blocks_all,
+        "tanh": tanh * T * blocks_all,
+        "plasticity (trace + update)": (max(traced - plain, 0.0) + update) * blocks_plastic,
+        "physics": physics * steps_all,
+    }
+    parts["bookkeeping and the rest"] = max(total - sum(parts.values()), 0.0)
+    macs = e * T * steps_all
+    return {
+        "total": total,
+        "parts": parts,
+        "edge_macs_per_s": macs / total,
+        "edge_macs_per_s_in_sums": e * LANES / max(iteration - tanh, 1e-12),
+    }
+
+
+def print_breakdown(result: dict, peak: float) -> None:
+    total = result["total"]
+    print(f"  profile of one evaluate call ({total:.2f} s CPU):")
+    for part, seconds in result["parts"].items():
+        print(f"    {part:<28} {seconds / total:6.1%}  ({seconds:.3f} s)")
+    print(
+        f"  roofline: {result['edge_macs_per_s'] / 1e9:.2f} G edge multiply-adds/s overall "
+        f"({result['edge_macs_per_s'] / peak:.1%} of the {peak / 1e9:.0f} G/s FMA peak); "
+        f"inside the sums {result['edge_macs_per_s_in_sums'] / 1e9:.2f} G/s "
+        f"({result['edge_macs_per_s_in_sums'] / peak:.1%})"
+    )
