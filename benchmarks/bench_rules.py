@@ -25,7 +25,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from golden import load_golden  # noqa: E402
-from morphoplast.development.dominant import with_dominant  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
 
@@ -52,7 +51,7 @@ def networks(count: int) -> list[Network]:
     step = max(1, len(records) // count)
     rng = np.random.default_rng(0)
     nets = [Network.from_record(r, 4, 2) for r in records[::step][:count]]
-    return [with_dominant(n, rng.integers(0, 3, n.n_neurons)) for n in nets]
+    return [n.with_dominant(rng.integers(0, 3, n.n_neurons)) for n in nets]
 
 
 def main() -> None:

@@ -9,12 +9,10 @@ controller network with its ``dominant`` field set (state order = ascending ids)
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from .grow import DEFAULT_LIMITS, develop_snapshots
-from .network import Network, controller_network
+from .network import controller_network
 
 
 def dominant_of_state(state, neuron_ids: np.ndarray) -> np.ndarray:
@@ -26,17 +24,9 @@ def dominant_of_state(state, neuron_ids: np.ndarray) -> np.ndarray:
     return np.argmax(conc, axis=0).astype(np.int64)
 
 
-def with_dominant(net: Network, dominant) -> Network:
-    """``net`` carrying ``dominant`` (one morphogen index per neuron, state order)."""
-    dominant = np.asarray(dominant, dtype=np.int64)
-    if dominant.shape != (net.n_neurons,):
-        raise ValueError(f"dominant has {dominant.size} entries for {net.n_neurons} neurons")
-    return replace(net, dominant=dominant)
-
-
 def develop_with_dominant(genome, input_dim: int, output_dim: int, limits=DEFAULT_LIMITS):
     """The controller of ``genome`` (as ``develop`` + ``controller_network``) with each
     neuron's dominant morphogen attached."""
     conn, (state,) = develop_snapshots(genome, [genome.max_growth_steps], limits)
     net = controller_network(conn, input_dim, output_dim)
-    return with_dominant(net, dominant_of_state(state, net.neuron_ids))
+    return net.with_dominant(dominant_of_state(state, net.neuron_ids))

@@ -100,15 +100,17 @@ class Network:
             weight=np.array([e[2] for e in edges], dtype=np.float64),
         )
         net = controller_network(conn, input_dim, output_dim)
-        if record.get("dominant") is None:
-            return net
-        dominant = np.asarray(record["dominant"], dtype=np.int64)
-        if dominant.shape != (net.n_neurons,) or (dominant < 0).any():
+        return net if record.get("dominant") is None else net.with_dominant(record["dominant"])
+
+    def with_dominant(self, dominant) -> Network:
+        """This network carrying ``dominant``: one morphogen index per neuron, state order."""
+        values = np.asarray(dominant, dtype=np.int64)
+        if values.shape != (self.n_neurons,) or (values < 0).any():
             raise ValueError(
-                f"'dominant' must list one morphogen index >= 0 per neuron ({net.n_neurons}), "
-                f"got {record['dominant']!r:.80}"
+                f"'dominant' must list one morphogen index >= 0 per neuron ({self.n_neurons}), "
+                f"got {dominant!r:.80}"
             )
-        return replace(net, dominant=dominant)
+        return replace(self, dominant=values)
 
 
 def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:

@@ -91,8 +91,12 @@ class Points:
         return cls(np.array(cols[0]), np.array(cols[1]), protocol_code(protocol), extra)
 
     @classmethod
-    def one(cls, eta: float = 0.0, decay: float = 0.0, protocol: str = "always") -> Points:
-        return cls(np.array([eta]), np.array([decay]), protocol_code(protocol))
+    def one(
+        cls, eta: float = 0.0, decay: float = 0.0, protocol: str = "always", params=None
+    ) -> Points:
+        """One point; ``params``: the rule's named parameters (name -> value)."""
+        params = {k: [v] for k, v in (params or {}).items()}
+        return cls(np.array([eta]), np.array([decay]), protocol_code(protocol), params)
 
     def __len__(self) -> int:
         return self.eta.size

@@ -51,10 +51,7 @@ def network_fitness(
     """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of a network record
     at one plasticity point (eta, lambda and the rule's named parameters ``params``, the
     rule's defaults for the others), whatever encoding produced it."""
-    point = Points.one(eta, decay)
-    if params:
-        point = Points(point.eta, point.decay, point.protocol, params)
-    ev = evaluate(net, task.episodes(), point)
+    ev = evaluate(net, task.episodes(), Points.one(eta, decay, params=params))
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {
         "fitness": float(ev.fitness(task.task)[0]),
