@@ -36,7 +36,7 @@ def test_develop_turns_over_limit_genomes_into_error_lines(tmp_path, capsys):
     assert main(["develop", f"input={src}", f"out={out}"]) == 1
     rows = _lines(out)
     assert len(rows) == 4
-    expected = grow_network(GOOD, 4, 2).to_record()
+    expected = grow_network(GOOD, 4, 2, dominant=True).to_record()  # develop's records
     assert rows[0] == expected and rows[3] == expected
     assert rows[1]["line"] == 2 and "100000 x 100000 grid" in rows[1]["error"]
     assert "limits.max_cells = 250000" in rows[1]["error"]
@@ -66,7 +66,7 @@ def test_the_limits_are_configurable(tmp_path):
     args = ["limits.max_growth_steps=12000"]
     assert main(["develop", f"input={src}", f"out={out}", *args]) == 0
     first, second = _lines(out)
-    assert first == grow_network(GOOD, 4, 2).to_record()
+    assert first == grow_network(GOOD, 4, 2, dominant=True).to_record()
     limits = DevelopmentLimits(max_growth_steps=12_000)
     ref = develop_reference(long)
     assert second["neuron_ids"] == ref.neuron_ids.tolist()
@@ -88,14 +88,14 @@ def test_bad_limits_fail_before_work(tmp_path, capsys, override, message):
 
 
 def test_out_of_memory_is_an_error_line_too(tmp_path, monkeypatch):
-    real = develop_module.develop
+    real = develop_module.develop_with_dominant
 
-    def develop_or_fail(genome, limits):
+    def develop_or_fail(genome, input_dim, output_dim, limits):
         if genome.size_x == 31:
             raise MemoryError("Unable to allocate 7.3 TiB")
-        return real(genome, limits)
+        return real(genome, input_dim, output_dim, limits)
 
-    monkeypatch.setattr(develop_module, "develop", develop_or_fail)
+    monkeypatch.setattr(develop_module, "develop_with_dominant", develop_or_fail)
     src = _write(tmp_path / "in.jsonl", [GOOD.replace(size_x=31), GOOD])
     out = tmp_path / "out.jsonl"
     assert main(["develop", f"input={src}", f"out={out}"]) == 1
