@@ -92,24 +92,13 @@ def _think_block_sums(
         FX, FY = FY, FX
 
 
-def rule_width(kernel) -> int:
-    """How many named parameters (``w_max`` included) the kernel's rule has: its theta."""
-    from ..plasticity.rules import GENERAL_HEBBIAN, RULES
-
-    for rule in (*RULES.values(), GENERAL_HEBBIAN):
-        if rule.kernel is kernel and rule.general:
-            return len(rule.params)
-    raise ValueError(f"{kernel} is not the kernel of a registered general rule")
-
-
 @functools.cache
-def update_block_for(rule):
-    """The rule update of a block, specialised on ``rule`` (a general rule's kernel) with the
-    rule inlined: numba inlines a copy of the rule's Python function compiled with
+def update_block_for(kernel, n_theta: int):
+    """The rule update of a block, specialised on a general rule's ``kernel`` (its
+    ``n_theta`` named parameters, ``w_max`` included, are its theta) with the rule inlined: numba inlines a copy of the rule's Python function compiled with
     ``inline="always"`` (the same float32 operations in the same order, so the same bits),
     so the per-lane loop is straight-line code, not a call per (edge, lane)."""
-    inlined = numba.njit(inline="always", error_model="numpy")(rule.py_func)
-    n_theta = rule_width(rule)
+    inlined = numba.njit(inline="always", error_model="numpy")(kernel.py_func)
 
     @numba.njit(**_JIT)
     def update_block(
