@@ -39,6 +39,17 @@ def save_json_checkpoint(path: Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(data))
 
 
+def _differences(stored, wanted, where: str = "") -> list[str]:
+    """Where two identities differ, as 'key: stored -> wanted' lines."""
+    if isinstance(stored, dict) and isinstance(wanted, dict):
+        keys = list(dict.fromkeys([*stored, *wanted]))
+        found = []
+        for key in keys:
+            found += _differences(stored.get(key), wanted.get(key), f"{where}{key}.")
+        return found
+    return [] if stored == wanted else [f"{where.rstrip('.')}: {stored!r} -> {wanted!r}"]
+
+
 def load_json_checkpoint(path: Path, fmt: str, identity: dict) -> dict | None:
     """The checkpoint at ``path`` or None; refuses another format or another run (its
     ``identity``: whatever the run's result depends on)."""
@@ -52,9 +63,11 @@ def load_json_checkpoint(path: Path, fmt: str, identity: dict) -> dict | None:
         ) from None
     if data.get("format") != fmt:
         raise ValueError(f"{path} is not a {fmt} file")
-    if data.get("identity") != identity:
+    stored = data.get("identity")
+    if stored != identity:
+        differ = _differences(stored, identity)
         raise ValueError(
-            f"checkpoint {path} belongs to another run ({data.get('identity')}); "
+            f"checkpoint {path} belongs to another run ({'; '.join(differ[:5])}); "
             "use another output directory"
         )
     return data

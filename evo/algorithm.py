@@ -10,6 +10,7 @@ generation is checkpointed atomically as JSON.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -193,8 +194,11 @@ def rule_gene_stats(results: list[dict], params: list[dict]) -> dict[str, float]
 
 
 # -- checkpoints --------------------------------------------------------------------------
-def _identity(run_seed: int, settings: GASettings) -> dict:
-    return {"run_seed": run_seed, "settings": asdict(settings)}
+def _identity(run_seed: int, settings: GASettings, context: dict | None = None) -> dict:
+    identity = {"run_seed": run_seed, "settings": asdict(settings)}
+    if context:  # what else the run depends on (task, condition, genome shape, ...)
+        identity["context"] = context
+    return json.loads(json.dumps(identity))  # as it reads back (tuples become lists)
 
 
 def save_checkpoint(
@@ -205,12 +209,13 @@ def save_checkpoint(
     population,
     history: list[dict],
     cache: dict,
+    context: dict | None = None,
 ) -> None:
     """The evaluated generation (each individual with its own result), the history and
     the fitness cache, as one atomic JSON file."""
     data = {
         "format": CHECKPOINT_FORMAT,
-        "identity": _identity(run_seed, settings),
+        "identity": _identity(run_seed, settings, context),
         "generation": generation,
         "population": [ind.to_dict() | {"result": ind.result} for ind in population],
         "history": history,
@@ -219,9 +224,11 @@ def save_checkpoint(
     save_json_checkpoint(path, data)
 
 
-def load_checkpoint(path: Path, run_seed: int, settings: GASettings) -> dict | None:
+def load_checkpoint(
+    path: Path, run_seed: int, settings: GASettings, context: dict | None = None
+) -> dict | None:
     """The checkpoint at ``path``, or None; refuses one written by a different run."""
-    return load_json_checkpoint(path, CHECKPOINT_FORMAT, _identity(run_seed, settings))
+    return load_json_checkpoint(path, CHECKPOINT_FORMAT, _identity(run_seed, settings, context))
 
 
 @dataclass
@@ -238,9 +245,12 @@ def run_ga(
     evaluate_many: EvaluateMany,
     checkpoint: Path,
     on_generation: Callable[[dict, list], None] | None = None,
+    context: dict | None = None,
 ) -> RunResult:
-    """Evolve, checkpointing every generation; resumes from ``checkpoint`` if it exists."""
-    state = load_checkpoint(checkpoint, run_seed, settings)
+    """Evolve, checkpointing every generation; resumes from ``checkpoint`` if it exists.
+    ``context`` (JSON data: task, condition, ...) joins the checkpoint's identity, so a
+    checkpoint of another configuration is refused, not resumed."""
+    state = load_checkpoint(checkpoint, run_seed, settings, context)
     if state is None:
         history: list[dict] = []
         cache: dict = {}
@@ -260,7 +270,9 @@ def run_ga(
         n_evaluated = evaluate_population(population, evaluate_many, cache)
         stats = generation_stats(generation, population, n_evaluated, time.perf_counter() - t0)
         history.append(stats)
-        save_checkpoint(checkpoint, run_seed, settings, generation, population, history, cache)
+        save_checkpoint(
+            checkpoint, run_seed, settings, generation, population, history, cache, context
+        )
         if on_generation is not None:
             on_generation(stats, population)
     best = population[int(np.argmax(fitnesses(population)))]  # the record's best

@@ -111,8 +111,8 @@ def _analyze_eta_sweeps(dirs, manifests, out, task, roles, pools, n_boot) -> dic
     """Spec section 6's statistics of eta x decay sweeps (and the pools and controls)."""
     frames = {name: load_sweep(d, raw=task == "acrobot") for name, d in dirs.items()}
     sources = {}
-    for name, m in manifests.items():
-        imported = m["settings"].get("imported")
+    for name in dirs:  # the eta sweeps only (rule sweeps are analysed on their own)
+        imported = manifests[name]["settings"].get("imported")
         if imported:
             sources[name] = (
                 f"the published file(s) {', '.join(imported['files'])} "

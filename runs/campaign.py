@@ -242,8 +242,9 @@ def run_one(
 
     if spec.encoding == "morphonas":
         result = run_ga(
-            toolbox, spec.ga, spec.seed, evaluate_many, directory / "checkpoint.json", on_generation
-        )
+            toolbox, spec.ga, spec.seed, evaluate_many, directory / "checkpoint.json",
+            on_generation, context=spec.params(),
+        )  # fmt: skip
     else:
         from ..evo.encodings.runner import run_encoded
 

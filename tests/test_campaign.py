@@ -280,6 +280,26 @@ def test_a_checkpoint_of_another_run_is_refused(tmp_path, ga_setup):
         run_ga(toolbox, GASettings(population=10, generations=0), 6, ev, tmp_path / "ck.json")
 
 
+def test_a_checkpoint_of_another_configuration_is_refused_naming_what_changed(tmp_path, ga_setup):
+    toolbox, task = ga_setup
+    serial = make_executor("serial")
+    ev = lambda items: serial.map(_fitness_of, [(task, i) for i in items])  # noqa: E731
+    settings, ckpt = GASettings(population=10, generations=0), tmp_path / "ck.json"
+    run_ga(toolbox, settings, 5, ev, ckpt, context={"task": "cartpole", "eta": (0.1, 0.2)})
+    before = ckpt.read_bytes()
+    again = run_ga(toolbox, settings, 5, ev, ckpt, context={"task": "cartpole", "eta": (0.1, 0.2)})
+    assert len(again.history) == 1  # the same configuration resumes (tuples read back)
+    with pytest.raises(ValueError, match=r"context\.task: 'cartpole' -> 'acrobot'"):
+        run_ga(toolbox, settings, 5, ev, ckpt, context={"task": "acrobot", "eta": (0.1, 0.2)})
+    assert ckpt.read_bytes() == before  # nothing written
+
+
+def test_campaign_checkpoints_carry_the_run_configuration(finished_campaign):
+    for ckpt in (finished_campaign / "out").glob("*/*/checkpoint.json"):
+        context = json.loads(ckpt.read_text())["identity"]["context"]
+        assert context["task"] == "cartpole" and context["condition"] == ckpt.parent.parent.name
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
