@@ -348,7 +348,7 @@ def _run_general_compiled(net, episodes, rule, etas, decays, protocols, plastic,
     act_low, act_high = spec.bounds_arrays
     update = update_block_for(rule.kernel, len(rule.params))
     rollout_points_general(
-        update, spec.code, prog.meta, prog.ops, prog.edges, w0,
+        update, rule.reads_sums, spec.code, prog.meta, prog.ops, prog.edges, w0,
         net.inputs.astype(np.int64), net.outputs.astype(np.int64), net.thinking_steps, etas,
         decays, protocols, plastic, theta, wmax, beta, modulatory_neuron(net), plan_tags,
         states0, obs0, params1, params2, switch, spec.max_steps, act_low, act_high, stats,

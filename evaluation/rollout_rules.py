@@ -44,28 +44,36 @@ _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 # fmt: off
 
 
+SUM_A, SUM_B, SUM_Q = 1, 2, 4  # bits of ``sums``: which neuron sums a rule reads
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=False)
-def _neuron_sums(X, Y, xo, m, SA, SB, SQ):
-    """SA += X, SB += Y, SQ += round(Y * Y) over m entries from xo (float32; each written
-    as an fma: a * 1 + c = round(a + c), a * a + -0 = round(a * a), the same bits and
-    fast on subnormal operands)."""
-    a = SA[xo : xo + m]
-    bb = SB[xo : xo + m]
-    q = SQ[xo : xo + m]
+def _neuron_sums(X, Y, xo, m, SA, SB, SQ, sums):
+    """SA += X, SB += Y, SQ += round(Y * Y) over m entries from xo, each only if its bit
+    is in ``sums`` (float32; each written as an fma: a * 1 + c = round(a + c),
+    a * a + -0 = round(a * a), the same bits and fast on subnormal operands)."""
     x = X[xo : xo + m]
     y = Y[xo : xo + m]
-    for i in range(m):
-        a[i] = fma_f32(x[i], _ONE, a[i])
-        yi = y[i]
-        bb[i] = fma_f32(yi, _ONE, bb[i])
-        q[i] = fma_f32(fma_f32(yi, yi, _NEG_ZERO), _ONE, q[i])
+    if sums & SUM_A:
+        a = SA[xo : xo + m]
+        for i in range(m):
+            a[i] = fma_f32(x[i], _ONE, a[i])
+    if sums & SUM_B:
+        bb = SB[xo : xo + m]
+        for i in range(m):
+            bb[i] = fma_f32(y[i], _ONE, bb[i])
+    if sums & SUM_Q:
+        q = SQ[xo : xo + m]
+        for i in range(m):
+            q[i] = fma_f32(fma_f32(y[i], y[i], _NEG_ZERO), _ONE, q[i])
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _think_block_sums(
-    ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps
+    ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps, sums
 ):
-    """T thinking iterations of one block with the trace H and the neuron sums."""
+    """T thinking iterations of one block with the trace H and the neuron sums the rule
+    reads (``sums``: SUM_A | SUM_B | SUM_Q bits)."""
     n = meta[0]
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)
@@ -87,7 +95,8 @@ def _think_block_sums(
                 lanes_muladd_exact(H, o, Y, xo + post, X, xo + pre, H, o)
         # plain float32 adds and products, each written as an fma (a * 1 + c = round(a + c),
         # a * a + -0 = round(a * a)): the same bits, without the slow subnormal assists
-        _neuron_sums(X, Y, xo, n * LANES, SA, SB, SQ)
+        if sums:
+            _neuron_sums(X, Y, xo, n * LANES, SA, SB, SQ, sums)
         X, Y = Y, X
         FX, FY = FY, FX
 
@@ -144,7 +153,7 @@ def update_block_for(kernel, n_theta: int):
 
 @numba.njit(**_JIT)
 def _run_batch_general(
-    update, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+    update, sums, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
     params1, params2, switch_step, max_steps, act_low, act_high, stats
 ):
@@ -222,7 +231,7 @@ def _run_batch_general(
             if trace:
                 _think_block_sums(
                     ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
-                    SA, SB, SQ, thinking_steps
+                    SA, SB, SQ, thinking_steps, sums
                 )
             else:
                 _think_plain(
@@ -324,12 +333,12 @@ def _move(
 
 @numba.njit(**_JIT)
 def rollout_points_general(
-    update, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
+    update, sums, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
     plastic_points, theta, wmax, beta_index, mod_neuron, tags, states0, obs0, params1, params2,
     switch_step, max_steps, act_low, act_high, stats
 ):
     """``rollout.rollout_points`` for a general rule (``update``: its
-    :func:`update_block_for`): theta (P, K) the points' named
+    :func:`update_block_for`; ``sums``: the neuron sums it reads, SUM_* bits): theta (P, K) the points' named
     parameters, wmax (P,), beta_index the theta column of the reward mean's rate (-1:
     none), mod_neuron the modulatory neuron's state index (-1: none), tags (E,) the
     dominant morphogen of each plan edge's source."""
@@ -349,7 +358,7 @@ def rollout_points_general(
                     ids[m] = i * n_seeds + s
                     m += 1
         _run_batch_general(
-            update, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
+            update, sums, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
             etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
             params1, params2, switch_step, max_steps, act_low, act_high, stats
         )

@@ -25,6 +25,7 @@ that breaks this must be registered with ``frozen_at_zero_eta=False``.
 
 from __future__ import annotations
 
+import dis
 from dataclasses import dataclass
 from typing import Any
 
@@ -68,6 +69,7 @@ class Rule:
     reward_beta: str | None = None  # the parameter of the running reward mean, if any
     check: Any = None  # check(values: dict name -> array) raises on refused values
     needs_dominant: bool = False  # reads each edge source's dominant morphogen (tag)
+    reads_sums: int = 7  # bits 1, 2, 4: reads a, b, q (the compiled kernel skips the others)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -299,6 +301,23 @@ def _check_gains(values: dict[str, np.ndarray]) -> None:
             raise ValueError(f"morphogen_signed: gain {key!r} must lie in [-1, 1], got {v}")
 
 
+def reads_arguments(func, positions) -> bool:
+    """Whether ``func``'s body reads any of its positional arguments at ``positions``
+    (from its bytecode). The compiled kernel accumulates each neuron sum (a, b, q) only
+    for the rules that read it: a rule would otherwise pay up to a fifth of each thinking
+    iteration for values it ignores."""
+    code = func.__code__
+    names = {code.co_varnames[i] for i in positions}
+    if names & set(code.co_cellvars):  # captured by an inner function: assume read
+        return True
+    for ins in dis.get_instructions(func):
+        if ins.opname.startswith("LOAD_FAST"):  # LOAD_FAST_LOAD_FAST (3.12+) loads a pair
+            loaded = ins.argval if isinstance(ins.argval, tuple) else (ins.argval,)
+            if names & set(loaded):
+                return True
+    return False
+
+
 def register_general_rule(
     name: str,
     kernel: Any,
@@ -329,6 +348,11 @@ def register_general_rule(
         reward_beta=reward_beta,
         check=check,
         needs_dominant=needs_dominant,
+        reads_sums=sum(
+            bit
+            for bit, position in ((1, 3), (2, 4), (4, 5))  # a, b, q in the general signature
+            if reads_arguments(kernel.py_func, (position,))
+        ),
     )
     RULES[name] = rule
     return rule
@@ -360,4 +384,5 @@ GENERAL_HEBBIAN = Rule(
     general=True,
     params=("w_max",),
     defaults=(float("inf"),),
+    reads_sums=0,
 )

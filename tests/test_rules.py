@@ -209,3 +209,25 @@ def test_modulated_with_tau_1_and_no_modulatory_neuron_is_hebbian_decay():
         Points(etas, decays, 0, {"tau": 1.0, "neuron": 0.0, "beta": 0.5}),
     )
     assert (rew.mean_abs_dw[1:] < published.mean_abs_dw[1:]).all()
+
+
+def test_the_kernel_sums_a_b_q_only_for_rules_that_read_them():
+    """``reads_sums`` (bits a=1, b=2, q=4) comes from each rule's bytecode; the compiled
+    kernel skips the sums a rule ignores (and still equals the oracle: the comparisons
+    above)."""
+    reads = {name: rule.reads_sums for name, rule in R.RULES.items() if rule.general}
+    assert reads == {"abcd": 1 | 2, "oja": 4, "morphogen_signed": 0, "modulated": 0}
+    assert R.GENERAL_HEBBIAN.reads_sums == 0
+
+    def reads_b(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+        return p + b, e
+
+    def captures_q(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+        return (lambda: q)(), e
+
+    def ignores(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
+        return p + h, e
+
+    assert R.reads_arguments(reads_b, (4,)) and not R.reads_arguments(reads_b, (3, 5))
+    assert R.reads_arguments(captures_q, (5,))
+    assert not R.reads_arguments(ignores, (3, 4, 5))
