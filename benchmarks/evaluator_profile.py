@@ -75,9 +75,9 @@ def _time_think(ops, meta, edges, W, X, Y, FX, FY, H, T, trace, reps):
 
 
 @numba.njit(cache=True)
-def _time_update(W, P, H, W0L, ETA, LAM, UPD, n, change, absd, reps):
+def _time_update(W, P, H, w0, ETA, LAM, UPD, n_edges, change, absd, reps):
     for _ in range(reps):
-        _update_block(None, W, 0, P, H, W0L, ETA, LAM, UPD, 0, n, change, absd)
+        _update_block(None, W, 0, P, H, w0, ETA, LAM, UPD, 0, 0, n_edges, change, absd)
     return P[0]
 
 
@@ -178,9 +178,8 @@ def breakdown(net, episodes, points) -> dict:
     P = aligned_zeros(eb, F32)
     Hs = (rng.normal(0, 0.5, eb)).astype(F32)
     update = _cpu(
-        _time_update, W.copy(), P, Hs, np.repeat(w0, LANES), np.full(eb, 0.01),
-        np.full(eb, 0.01), np.ones(eb, np.uint8), eb, np.zeros(LANES), aligned_zeros(eb, F32),
-        reps_arg=reps,
+        _time_update, W.copy(), P, Hs, w0, np.full(LANES, 0.01), np.full(LANES, 0.01),
+        np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32), reps_arg=reps,
     )  # fmt: skip
     spec = episodes.spec
     states0, obs0 = episodes.starts

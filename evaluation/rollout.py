@@ -207,8 +207,7 @@ def rollout_points_scalar(
 #   W[b*WB + k*LANES + j]   weight of plan edge k (k = E: the zero row),  WB = (E+1)*LANES
 #   X, Y[b*XB + r*LANES + j] accumulator rows (0..N-1 the state),          XB = rows*LANES
 #   P, H[b*EB + k*LANES + j] plastic part, Hebbian trace of edge k,         EB = E*LANES
-#   ETA, LAM, UPD (same layout) the slot's eta, lambda and "updates now" flag,
-#       repeated per edge so the update is one flat, vectorisable loop
+#   ETA, LAM, UPD[q]                         the slot's eta, lambda and "updates now" flag
 # and per slot: the episode's id (point * n_seeds + seed), env state, observation and
 # running statistics. Slots 0..active-1 hold running episodes; the last block's slots
 # beyond them compute on stale data that nothing reads.
@@ -243,18 +242,22 @@ def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_
 
 
 @numba.njit(**_JIT)
-def _update_block(rule, W, wo, P, H, W0L, ETA, LAM, UPD, eo, n, change, absd):
-    """The rule on every (edge, lane) of a block (flat, so LLVM vectorises it), then the
-    per-lane sum of |delta| over edges in plan order (the scalar kernel's order)."""
-    for i in range(n):
-        p = P[eo + i]
-        p_new = apply_rule(rule, p, H[eo + i], W0L[i], ETA[eo + i], LAM[eo + i])
-        delta = p_new - p
-        u = UPD[eo + i] != 0
-        P[eo + i] = p_new if u else p
-        W[wo + i] = W[wo + i] + delta if u else W[wo + i]
-        absd[i] = abs(delta) if u else F32(0.0)
-    lanes_column_sums(change, absd, 0, n // LANES)
+def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd):
+    """The rule on every (edge, lane) of a block (lanes innermost, so LLVM vectorises it;
+    ETA, LAM, UPD hold one value per slot, from q0), then the per-lane sum of |delta| over
+    edges in plan order (the scalar kernel's order)."""
+    for k in range(n_edges):
+        w0k = w0[k]
+        o = eo + k * LANES
+        for j in range(LANES):
+            p = P[o + j]
+            p_new = apply_rule(rule, p, H[o + j], w0k, ETA[q0 + j], LAM[q0 + j])
+            delta = p_new - p
+            u = UPD[q0 + j] != 0
+            P[o + j] = p_new if u else p
+            W[wo + k * LANES + j] = W[wo + k * LANES + j] + delta if u else W[wo + k * LANES + j]
+            absd[k * LANES + j] = abs(delta) if u else F32(0.0)
+    lanes_column_sums(change, absd, 0, n_edges)
 
 
 @numba.njit(**_JIT)
@@ -271,12 +274,10 @@ def _move_lane(
         W[bd * WB + k * LANES + jd] = W[bs * WB + k * LANES + js]
     if plastic:
         for k in range(n_edges):
-            s = bs * EB + k * LANES + js
-            d = bd * EB + k * LANES + jd
-            P[d] = P[s]
-            ETA[d] = ETA[s]
-            LAM[d] = LAM[s]
-            UPD[d] = UPD[s]
+            P[bd * EB + k * LANES + jd] = P[bs * EB + k * LANES + js]
+        ETA[dst] = ETA[src]
+        LAM[dst] = LAM[src]
+        UPD[dst] = UPD[src]
     ids[dst] = ids[src]
     offon[dst] = offon[src]
     states[dst] = states[src]
@@ -315,12 +316,9 @@ def _run_batch(
     nb_plastic = n_blocks if trace else 0
     P = aligned_zeros(nb_plastic * EB, F32)
     H = aligned_zeros(nb_plastic * EB, F32)
-    ETA = aligned_zeros(nb_plastic * EB, np.float64)
-    LAM = aligned_zeros(nb_plastic * EB, np.float64)
-    UPD = aligned_zeros(nb_plastic * EB, np.uint8)
-    W0L = aligned_zeros(EB, F32)
-    for k in range(n_edges):
-        W0L[k * LANES : (k + 1) * LANES] = w0[k]
+    ETA = aligned_zeros(slots, np.float64)  # per slot: the episode's eta, lambda and
+    LAM = aligned_zeros(slots, np.float64)  # "updates now" flag
+    UPD = aligned_zeros(slots, np.uint8)
     absd = aligned_zeros(EB, F32)
     change = np.zeros(LANES)
 
@@ -338,13 +336,9 @@ def _run_batch(
         offon[q] = protocols[point] == OFF_ON
         states[q] = states0[seed]
         obs[q] = obs0[seed]
-        if trace:
-            b, j = divmod(q, LANES)
-            for k in range(n_edges):
-                o = b * EB + k * LANES + j
-                ETA[o] = etas[point]
-                LAM[o] = decays[point]
-                UPD[o] = not offon[q]
+        ETA[q] = etas[point]
+        LAM[q] = decays[point]
+        UPD[q] = not offon[q]
     done = np.zeros(slots, dtype=np.bool_)
 
     for t in range(1, max_steps + 1):
@@ -390,7 +384,10 @@ def _run_batch(
                     updates = updates or in_phase2 or not offon[q]
                 if not updates:
                     continue
-                _update_block(rule, W, b * WB, P, H, W0L, ETA, LAM, UPD, b * EB, EB, change, absd)
+                _update_block(
+                    rule, W, b * WB, P, H, w0, ETA, LAM, UPD, b * EB, b * LANES, n_edges, change,
+                    absd
+                )
                 for q in range(b * LANES, min((b + 1) * LANES, active)):
                     if in_phase2:
                         acc[q, DW2] += change[q % LANES] / n_edges
