@@ -104,7 +104,8 @@ def _think_block_sums(
 @functools.cache
 def update_block_for(kernel, n_theta: int):
     """The rule update of a block, specialised on a general rule's ``kernel`` (its
-    ``n_theta`` named parameters, ``w_max`` included, are its theta) with the rule inlined: numba inlines a copy of the rule's Python function compiled with
+    ``n_theta`` named parameters, ``w_max`` included, are its theta) with the rule
+    inlined: numba inlines a copy of the rule's Python function compiled with
     ``inline="always"`` (the same float32 operations in the same order, so the same bits),
     so the per-lane loop is straight-line code, not a call per (edge, lane)."""
     inlined = numba.njit(inline="always", error_model="numpy")(kernel.py_func)
