@@ -30,7 +30,7 @@ from morphoplast.evo.conditions import make_condition
 from morphoplast.evo.executors import make_executor
 from morphoplast.evo.fitness import FitnessTask, individual_fitness
 from morphoplast.evo.toolbox import GenomeShape, make_toolbox
-from morphoplast.runs.compare import sign_changed_after_top, sign_test
+from morphoplast.runs.compare import sign_changed_after_top, sign_flipped_after_top, sign_test
 
 PUBLISHED_SECONDS = 6.5 * 3600  # one run, 8 workers
 
@@ -59,12 +59,12 @@ def report(ties: str, histories: list, seconds: float, workers: int) -> None:
     n, generations = len(histories), len(histories[0])
     final_eta = np.array([h[-1]["best_eta"] for h in histories])
     evaluations = sum(g["evaluations"] for h in histories for g in h)
-    changed = sum(
-        sign_changed_after_top(
-            np.array([g["best_fitness"] for g in h]), np.array([g["best_eta"] for g in h])
-        )
+    curves = [
+        (np.array([g["best_fitness"] for g in h]), np.array([g["best_eta"] for g in h]))
         for h in histories
-    )
+    ]
+    changed = sum(sign_changed_after_top(f, e) for f, e in curves)
+    flipped = sum(sign_flipped_after_top(f, e) for f, e in curves)
     test = sign_test(final_eta)
     per_run = seconds / n
     print(f"\nties={ties}: {n} runs x {generations} generations in {seconds:.0f} s")
@@ -76,7 +76,8 @@ def report(ties: str, histories: list, seconds: float, workers: int) -> None:
     print(
         f"  final best eta: {test['negative']}/{test['negative'] + test['positive']} negative "
         f"(binomial p = {test['p']:.3g}), median {np.median(final_eta):+.4f}; "
-        f"sign changed after the top fitness was first reached in {changed}/{n} runs"
+        f"after the top fitness was first reached, the final sign differs in {changed}/{n} "
+        f"runs (published: 11/30) and the sign flipped at some point in {flipped}/{n}"
     )
 
 

@@ -194,41 +194,52 @@ def _sign(v: float) -> int:
     return int(np.sign(v))
 
 
-def sign_changed_after_top(best_fitness: np.ndarray, best_eta: np.ndarray) -> bool:
-    """Whether the best eta's sign (positive / negative / zero) at some generation after
-    the first one where ``best_fitness`` equals the run's maximum differs from its sign at
-    that generation (issue 8)."""
+def _signs_after_top(best_fitness, best_eta):
+    """(sign at the first generation whose best fitness equals the run's maximum, signs of
+    the later generations), or None for an empty or too short run."""
     f = np.asarray(best_fitness, dtype=np.float64)
     e = np.asarray(best_eta, dtype=np.float64)
     if f.size == 0 or e.size == 0:
-        return False
+        return None
     g0 = int(np.flatnonzero(f == np.nanmax(f))[0])
     if g0 >= e.size:
-        return False
-    s0 = np.sign(e[g0])
-    return bool(np.any(np.sign(e[g0 + 1 :]) != s0))
+        return None
+    return np.sign(e[g0]), np.sign(e[g0 + 1 :])
+
+
+def sign_changed_after_top(best_fitness: np.ndarray, best_eta: np.ndarray) -> bool:
+    """Whether the run's final best eta has another sign (positive / negative / zero) than
+    the best eta at the first generation whose best fitness equals the run's maximum: the
+    published count (issue 8: 11 of the 30 published CartPole C runs)."""
+    signs = _signs_after_top(best_fitness, best_eta)
+    return bool(signs is not None and signs[1].size and signs[1][-1] != signs[0])
+
+
+def sign_flipped_after_top(best_fitness: np.ndarray, best_eta: np.ndarray) -> bool:
+    """Whether the best eta's sign differs from that at the first top generation in *any*
+    later generation (a run may flip and flip back: flipped, not changed)."""
+    signs = _signs_after_top(best_fitness, best_eta)
+    return bool(signs is not None and np.any(signs[1] != signs[0]))
 
 
 def sign_change_table(curves: dict, by_condition: dict[str, list]) -> pd.DataFrame:
-    """Per condition: ``runs``, ``sign_changed`` (runs whose best eta changed sign after the
-    top fitness was first reached) and ``has_eta`` (False when every best_eta of the
-    condition is 0, e.g. condition A: the count is then not applicable)."""
+    """Per condition: ``runs``, ``sign_changed`` (runs whose final best eta has another sign
+    than when the top fitness was first reached), ``sign_flipped`` (runs whose best eta
+    had another sign in any generation after that) and ``has_eta`` (False when every
+    best_eta of the condition is 0, e.g. condition A: the counts do not apply)."""
     rows = []
     for cond, keys in by_condition.items():
         etas = [curves[k]["best_eta"] for k in keys]
         has_eta = any(np.any(np.asarray(e) != 0) for e in etas)
-        changed = sum(
-            sign_changed_after_top(curves[k]["best_fitness"], curves[k]["best_eta"]) for k in keys
-        )
-        rows.append(
-            {
-                "condition": cond,
-                "runs": len(keys),
-                "has_eta": has_eta,
-                "sign_changed": int(changed) if has_eta else None,
-            }
-        )
-    return pd.DataFrame(rows, columns=["condition", "runs", "has_eta", "sign_changed"])
+        row = {"condition": cond, "runs": len(keys), "has_eta": has_eta}
+        for column, test in (("sign_changed", sign_changed_after_top),
+                             ("sign_flipped", sign_flipped_after_top)):  # fmt: skip
+            count = sum(test(curves[k]["best_fitness"], curves[k]["best_eta"]) for k in keys)
+            row[column] = int(count) if has_eta else None
+        rows.append(row)
+    return pd.DataFrame(
+        rows, columns=["condition", "runs", "has_eta", "sign_changed", "sign_flipped"]
+    )
 
 
 def eta_trajectory(
@@ -256,8 +267,8 @@ def rule_gene_names(table: pd.DataFrame) -> list[str]:
 
 def rule_gene_table(table: pd.DataFrame, curves: dict, by_condition: dict) -> pd.DataFrame:
     """Per condition with rule genes and per parameter X: the sign test of the final best
-    values (k = #X < 0 of n = #X != 0), their median, and in how many runs the best X's
-    sign changed after the top fitness was first reached."""
+    values (k = #X < 0 of n = #X != 0), their median, and in how many runs the final best
+    X has another sign than when the top fitness was first reached."""
     rows = []
     for name in rule_gene_names(table):
         metric = RULE_GENE + name
@@ -457,9 +468,13 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
             eta_trajectory(curves, by_condition[cond], tuple(metrics)).to_csv(csvs[-1], index=False)
     report = out / "report.md"
     shown_signs = signs.assign(
-        sign_changed=[
-            f"{int(r.sign_changed)} / {r.runs}" if r.has_eta else "n/a" for r in signs.itertuples()
-        ]
+        **{
+            column: [
+                f"{int(getattr(r, column))} / {r.runs}" if r.has_eta else "n/a"
+                for r in signs.itertuples()
+            ]
+            for column in ("sign_changed", "sign_flipped")
+        }
     )
     parts = [
         f"# Campaign `{experiment}`\n",
@@ -481,12 +496,18 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
         "## Mann-Whitney U tests of the final bests' size (two-sided, uncorrected)\n",
         _markdown_table(tests),
         "## Sign of the best η after the top fitness was first reached\n",
-        "Per run: the first generation whose best fitness equals the run's maximum; the run "
-        "counts as changed if any later generation's best η has another sign (positive / "
-        "negative / zero). n/a: the condition has no η (always 0).\n",
+        "Per run: g0 = the first generation whose best fitness equals the run's maximum. "
+        "Changed: the final best η has another sign (positive / negative / zero) than at "
+        "g0 (the published count). Flipped: some generation after g0 has another sign "
+        "(a run may flip and flip back). n/a: the condition has no η (always 0).\n",
         _fmt_table(
             shown_signs,
-            {"condition": "condition", "runs": "runs", "sign_changed": "sign changed / runs"},
+            {
+                "condition": "condition",
+                "runs": "runs",
+                "sign_changed": "sign changed / runs",
+                "sign_flipped": "sign flipped / runs",
+            },
         ),
     ]
     for cond, eta_test in eta_tests.items():
@@ -547,6 +568,7 @@ def compare_campaign(uri: str, experiment: str, out: Path, level: float = 0.75) 
     for r in signs.itertuples():
         if r.has_eta:
             metrics[f"eta_sign_changed_after_top.{r.condition}"] = r.sign_changed
+            metrics[f"eta_sign_flipped_after_top.{r.condition}"] = r.sign_flipped
     for cond, eta_test in eta_tests.items():  # C's names are the published ones
         suffix = "" if cond == "C" else f".{cond}"
         metrics |= {

@@ -722,20 +722,43 @@ def test_final_fitness_bonferroni_and_population_d():
 
 def test_eta_sign_change_after_the_top_fitness():
     f = np.array([0.1, 0.5, 0.9, 0.9, 0.9])
-    assert not C.sign_changed_after_top(f, np.array([0.3, -0.1, -0.2, -0.05, -0.3]))
-    assert C.sign_changed_after_top(f, np.array([-0.1, -0.1, -0.2, 0.1, -0.2]))
-    assert C.sign_changed_after_top(f, np.array([-0.1, -0.1, -0.2, -0.2, 0.0]))  # to zero
+    changed, flipped = C.sign_changed_after_top, C.sign_flipped_after_top
+    stays = np.array([0.3, -0.1, -0.2, -0.05, -0.3])
+    assert not changed(f, stays) and not flipped(f, stays)
+    back = np.array([-0.1, -0.1, -0.2, 0.1, -0.2])  # flips and flips back: not changed
+    assert not changed(f, back) and flipped(f, back)
+    to_zero = np.array([-0.1, -0.1, -0.2, -0.2, 0.0])
+    assert changed(f, to_zero) and flipped(f, to_zero)
     # changes before the top was first reached do not count
-    assert not C.sign_changed_after_top(f, np.array([0.1, -0.1, 0.2, 0.3, 0.1]))
+    early = np.array([0.1, -0.1, 0.2, 0.3, 0.1])
+    assert not changed(f, early) and not flipped(f, early)
     curves = {
         "a1": {"best_fitness": f, "best_eta": np.zeros(5)},
         "a2": {"best_fitness": f, "best_eta": np.zeros(5)},
         "c1": {"best_fitness": f, "best_eta": np.array([0.1, 0.1, 0.1, -0.1, 0.1])},
-        "c2": {"best_fitness": f, "best_eta": np.array([0.1, -0.1, -0.1, -0.1, -0.1])},
+        "c2": {"best_fitness": f, "best_eta": np.array([0.1, 0.1, 0.1, -0.1, -0.1])},
     }
     t = C.sign_change_table(curves, {"A": ["a1", "a2"], "C": ["c1", "c2"]}).set_index("condition")
     assert not t.loc["A", "has_eta"] and pd.isna(t.loc["A", "sign_changed"])
-    assert t.loc["C", "sign_changed"] == 1 and t.loc["C", "runs"] == 2
+    assert t.loc["C", "sign_changed"] == 1 and t.loc["C", "sign_flipped"] == 2
+    assert t.loc["C", "runs"] == 2
+
+
+def test_published_runs_sign_changes_after_the_top():
+    """On the golden CartPole C runs 000-004: the best eta's final sign differs from its
+    sign at the first top generation in runs 001, 002 and 004 (run 002 ends at +0.5 after
+    a negative start), and no run flips without changing."""
+    records = [r for r in load_golden("ga_runs/ga_generations")
+               if (r["task"], r["condition"]) == ("cartpole", "C")]  # fmt: skip
+    changed, flipped = [], []
+    for run in range(5):
+        rows = sorted((r for r in records if r["run"] == run), key=lambda r: r["generation"])
+        f = np.array([r["best_fitness"] for r in rows])
+        e = np.array([r["best_eta"] for r in rows])
+        changed.append(C.sign_changed_after_top(f, e))
+        flipped.append(C.sign_flipped_after_top(f, e))
+    assert changed == [False, True, True, False, True]
+    assert flipped == changed
 
 
 def test_eta_trajectory_percentiles():
