@@ -334,15 +334,15 @@ def _move(
 
 @numba.njit(**_JIT)
 def rollout_points_general(
-    update, sums, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
-    plastic_points, theta, wmax, beta_index, mod_neuron, tags, states0, obs0, params1, params2,
-    switch_step, max_steps, act_low, act_high, stats
+    update, sums, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays,
+    protocols, plastic_points, theta, wmax, beta_index, mod_neuron, tags, states0, obs0, params1,
+    params2, switch_step, max_steps, act_low, act_high, stats
 ):
     """``rollout.rollout_points`` for a general rule (``update``: its
-    :func:`update_block_for`; ``sums``: the neuron sums it reads, SUM_* bits): theta (P, K) the points' named
-    parameters, wmax (P,), beta_index the theta column of the reward mean's rate (-1:
-    none), mod_neuron the modulatory neuron's state index (-1: none), tags (E,) the
-    dominant morphogen of each plan edge's source."""
+    :func:`update_block_for`; ``sums``: the neuron sums it reads, SUM_* bits): theta (P, K)
+    the points' named parameters, wmax (P,), beta_index the theta column of the reward
+    mean's rate (-1: none), mod_neuron the modulatory neuron's state index (-1: none), tags
+    (E,) the dominant morphogen of each plan edge's source."""
     n_seeds = states0.shape[0]
     for plastic in (False, True):
         count = 0

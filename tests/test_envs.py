@@ -7,11 +7,12 @@ same seed, and every step must agree bit for bit.
 """
 
 import math
-from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from episodes import Episode
+from episodes import play_gym as play
 from morphoplast.envs import (
     TASKS,
     VARIANTS,
@@ -105,42 +106,11 @@ POLICIES = {
 # --- side-by-side driver ------------------------------------------------------
 
 
-@dataclass
-class Episode:
-    observations: np.ndarray  # float32 (L + 1, obs_dim), reset observation first
-    rewards: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    actions: np.ndarray
-    phases: np.ndarray  # info["phase"] per step (all 1 without a variant)
-
-
 def play_gym(task, seed, policy, variant=None, switch_step=None) -> Episode:
-    """One episode of the real gymnasium env."""
-    env = make_env(task, variant, switch_step)
+    """One episode of the real gymnasium env; ``policy(obs, t, rng)`` with an rng seeded
+    from the episode's seed."""
     rng = np.random.default_rng(seed + 7919)
-    obs, _ = env.reset(seed=seed)
-    observations, rewards, terms, truncs, actions, phases = [obs], [], [], [], [], []
-    for t in range(10_000):
-        action = policy(obs, t, rng)
-        obs, reward, terminated, truncated, info = env.step(action)
-        observations.append(obs)
-        rewards.append(reward)
-        terms.append(terminated)
-        truncs.append(truncated)
-        actions.append(action)
-        phases.append(info.get("phase", 1))
-        if terminated or truncated:
-            break
-    env.close()
-    return Episode(
-        np.array(observations, dtype=np.float32),
-        np.array(rewards, dtype=np.float64),
-        np.array(terms),
-        np.array(truncs),
-        np.array(actions, dtype=np.int64),
-        np.array(phases),
-    )
+    return play(task, seed, lambda obs, t: policy(obs, t, rng), variant, switch_step)
 
 
 def replay_twin(task, seeds, episodes, variant=None, switch_step=None) -> tuple[Rollout, int]:

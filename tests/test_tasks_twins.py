@@ -15,10 +15,10 @@ import zlib
 import gymnasium as gym
 import numpy as np
 import pytest
+from episodes import play_gym
 from morphoplast.envs import (
     TASKS,
     initial_states,
-    make_env,
     physics_phase,
     rollout_actions,
     task_spec,
@@ -77,32 +77,6 @@ def policy_for(spec, kind, rng):
 POLICY_KINDS = ("random", "net", "pump", "bang")
 
 
-def play_gym(task, seed, policy, variant=None, switch_step=None):
-    env = make_env(task, variant, switch_step)
-    obs, _ = env.reset(seed=seed)
-    observations, rewards, terms, truncs, actions, phases = [obs], [], [], [], [], []
-    while True:
-        action = policy(obs, len(actions))
-        obs, reward, terminated, truncated, info = env.step(action)
-        observations.append(obs)
-        rewards.append(reward)
-        terms.append(terminated)
-        truncs.append(truncated)
-        actions.append(action)
-        phases.append(info.get("phase", 1))
-        if terminated or truncated:
-            break
-    env.close()
-    return (
-        np.array(observations, dtype=np.float32),
-        np.array(rewards, dtype=np.float64),
-        np.array(terms),
-        np.array(truncs),
-        actions,
-        np.array(phases),
-    )
-
-
 def compare_side_by_side(task, seeds, variant=None, switch_step=None):
     """Play every seed on gymnasium, replay on the twin in one batch, compare all steps."""
     spec = task_spec(task)
@@ -113,27 +87,29 @@ def compare_side_by_side(task, seeds, variant=None, switch_step=None):
         played.append(
             (kind, play_gym(task, seed, policy_for(spec, kind, rng), variant, switch_step))
         )
-    longest = max(len(p[1][4]) for p in played)
+    longest = max(len(episode.actions) for _, episode in played)
     if spec.continuous:
         actions = np.zeros((len(seeds), longest, spec.n_actions), dtype=np.float32)
     else:
         actions = np.zeros((len(seeds), longest), dtype=np.int64)
     for b, (_, episode) in enumerate(played):
-        actions[b, : len(episode[4])] = np.array(episode[4])
+        actions[b, : len(episode.actions)] = episode.actions
     p1, p2, step = variant_params(task, variant, switch_step)
     twin = rollout_actions(task, seeds, actions, p1, p2, step)
-    for b, (kind, (obs, rewards, terms, truncs, acts, phases)) in enumerate(played):
+    for b, (kind, episode) in enumerate(played):
         label = f"{task} {variant} switch={step} seed={seeds[b]} policy={kind}"
-        n = len(acts)
+        n = len(episode.actions)
         assert twin.lengths[b] == n, f"{label}: length {twin.lengths[b]} != {n}"
+        obs = episode.observations
         differ = np.nonzero(
             (twin.observations[b, : n + 1].view(np.uint32) != obs.view(np.uint32)).any(1)
         )[0]
         assert differ.size == 0, f"{label}: observations differ from step {differ[:1]}"
-        assert np.array_equal(twin.rewards[b, :n], rewards), f"{label}: rewards"
-        assert np.array_equal(twin.terminated[b, :n], terms), f"{label}: terminated"
-        assert np.array_equal(twin.truncated[b, :n], truncs), f"{label}: truncated"
-        assert phases.tolist() == [physics_phase(t, step) for t in range(1, n + 1)], label
+        assert np.array_equal(twin.rewards[b, :n], episode.rewards), f"{label}: rewards"
+        assert np.array_equal(twin.terminated[b, :n], episode.terminated), f"{label}: terminated"
+        assert np.array_equal(twin.truncated[b, :n], episode.truncated), f"{label}: truncated"
+        phases = episode.phases.tolist()
+        assert phases == [physics_phase(t, step) for t in range(1, n + 1)], label
     return twin, step
 
 
