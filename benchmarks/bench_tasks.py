@@ -9,7 +9,8 @@ random 10x10 genomes developed for the task whose outputs are reachable from the
 networks saturate and play one action). Points: the frozen baseline plus 4 plastic
 points, evaluated in one call, as sweeps do; the same call on the same networks with
 ``backend="gym"`` (the NumPy controller on real gymnasium) is the gymnasium path. One
-core (run it alone). Both paths spend most of their time in the controller (T = D + 2
+core; times are the process's CPU time (``time.process_time``), so other load on the
+machine inflates them little. Both paths spend most of their time in the controller (T = D + 2
 thinking iterations per environment step), not in the environment.
 LunarLander has no twin: its row is the gymnasium path only.
 """
@@ -55,11 +56,11 @@ def networks(task: str, count: int):
 def rate(nets, episodes, backend) -> tuple[float, float]:
     """(evaluations / s, environment steps / s) of ``evaluate`` on ``backend``."""
     evaluate(nets[0], Episodes(episodes.task, seeds=episodes.seeds[:1]), POINTS, backend)
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time: other load on the machine does not count
     steps = 0.0
     for net in nets:
         steps += float(np.nansum(evaluate(net, episodes, POINTS, backend).lengths))
-    seconds = time.perf_counter() - start
+    seconds = time.process_time() - start
     return len(nets) * len(POINTS) / seconds, steps / seconds
 
 

@@ -78,9 +78,12 @@ def _think_block_sums(
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)
     H[ho : ho + n_edges * LANES] = 0.0
-    SA[xo : xo + n * LANES] = 0.0
-    SB[xo : xo + n * LANES] = 0.0
-    SQ[xo : xo + n * LANES] = 0.0
+    if sums & SUM_A:
+        SA[xo : xo + n * LANES] = 0.0
+    if sums & SUM_B:
+        SB[xo : xo + n * LANES] = 0.0
+    if sums & SUM_Q:
+        SQ[xo : xo + n * LANES] = 0.0
     for _ in range(thinking_steps):
         lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
         for k in range(n_edges):
