@@ -11,7 +11,8 @@ its own compiled path (``rule=None``), the others on the general lockstep kernel
 modulated. Note the episode lengths differ between rules (plasticity changes behaviour),
 so the time is also reported per environment step, the fairer ratio. Times are the
 process's CPU time (``time.process_time``: one thread), so other load on the machine does
-not inflate them.
+not inflate them; the rules are timed round robin (best of ``--repeat`` rounds), so a
+slow spell of the machine falls on every rule alike.
 """
 
 from __future__ import annotations
@@ -57,25 +58,29 @@ def networks(count: int) -> list[Network]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--networks", type=int, default=3)
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=4)
     args = ap.parse_args()
     nets = networks(args.networks)
     grid = Points.grid(ETAS, DECAYS)
-    results = {}
-    for label, rule, params, target in CASES:
+    runs = {}
+    for label, rule, params, _target in CASES:
         points = Points(grid.eta, grid.decay, grid.protocol, params or None)
         episodes = Episodes("cartpole", SEEDS, rule=rule)
         evaluate(nets[0], episodes, Points([0.01], [0.0], [0], params or None))  # compile
-        best, steps = np.inf, 0
-        for _ in range(args.repeat):
+        runs[label] = (episodes, points)
+    best = dict.fromkeys(runs, np.inf)
+    steps = {}
+    for _ in range(args.repeat):  # round robin: a slow spell of the machine hits every rule
+        for label, (episodes, points) in runs.items():
             t0 = time.process_time()
-            steps = 0
+            steps[label] = 0
             for net in nets:
-                ev = evaluate(net, episodes, points)
-                steps += int(ev.lengths.sum())
-            best = min(best, time.process_time() - t0)
-        per_eval = best / (len(nets) * len(points))
-        results[label] = (per_eval, best / steps, target)
+                steps[label] += int(evaluate(net, episodes, points).lengths.sum())
+            best[label] = min(best[label], time.process_time() - t0)
+    results = {
+        label: (best[label] / (len(nets) * len(points)), best[label] / steps[label], target)
+        for label, _rule, _params, target in CASES
+    }
     base_eval, base_step, _ = results["hebbian_decay"]
     print(f"{len(nets)} networks x {len(grid)} points x {len(SEEDS)} episodes, best of "
           f"{args.repeat}")  # fmt: skip

@@ -54,7 +54,7 @@ from .controller import (
     lanes_row_flags,
     matvec_tanh,
 )
-from .controller.intrinsics import _JIT, _LANE_SHIFT
+from .controller.intrinsics import _JIT, _LANE_SHIFT, _bits_f32, _f32_bits
 
 F32 = np.float32
 
@@ -72,6 +72,7 @@ N_STATS = 6
 
 
 _NEG_ZERO = F32(-0.0)
+_NEG_ZERO_BITS = np.int32(-0x80000000)
 
 
 @numba.njit(inline="always", **_JIT)
@@ -246,17 +247,29 @@ def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change,
     """The rule on every (edge, lane) of a block (lanes innermost, so LLVM vectorises it;
     ETA, LAM, UPD hold one value per slot, from q0), then the per-lane sum of |delta| over
     edges in plan order (the scalar kernel's order)."""
+    # Views of the block, indexed from 0 by loop counters: LLVM can then prove every index
+    # non-negative (an offset argument plus a counter may be negative, so numba would wrap
+    # it, a select per access that stops vectorisation). Where UPD is off, delta is replaced
+    # by -0 (w + -0 == w for every w, +-0 included), a select instead of a branch.
+    m = n_edges * LANES
+    p_block = P[eo : eo + m]
+    h_block = H[eo : eo + m]
+    w_block = W[wo : wo + m]
+    l_eta = ETA[q0 : q0 + LANES]
+    l_lam = LAM[q0 : q0 + LANES]
+    l_upd = UPD[q0 : q0 + LANES]
+    lanes = l_upd.size  # LANES, unknown to LLVM: it vectorises the loop, not unrolls it
     for k in range(n_edges):
         w0k = w0[k]
-        o = eo + k * LANES
-        for j in range(LANES):
-            p = P[o + j]
-            p_new = apply_rule(rule, p, H[o + j], w0k, ETA[q0 + j], LAM[q0 + j])
+        for j in range(lanes):
+            i = k * LANES + j
+            p = p_block[i]
+            p_new = apply_rule(rule, p, h_block[i], w0k, l_eta[j], l_lam[j])
             delta = p_new - p
-            u = UPD[q0 + j] != 0
-            P[o + j] = p_new if u else p
-            W[wo + k * LANES + j] = W[wo + k * LANES + j] + delta if u else W[wo + k * LANES + j]
-            absd[k * LANES + j] = abs(delta) if u else F32(0.0)
+            on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
+            p_block[i] = _bits_f32((_f32_bits(p_new) & on) | (_f32_bits(p) & ~on))
+            w_block[i] = w_block[i] + _bits_f32((_f32_bits(delta) & on) | (_NEG_ZERO_BITS & ~on))
+            absd[i] = _bits_f32(_f32_bits(abs(delta)) & on)
     lanes_column_sums(change, absd, 0, n_edges)
 
 

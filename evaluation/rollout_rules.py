@@ -20,24 +20,25 @@ import functools
 
 import numba
 import numpy as np
-from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON
 from .controller import (
     LANES,
     aligned_zeros,
+    lanes_column_sums,
     lanes_iteration,
     lanes_muladd,
     lanes_muladd_exact,
     lanes_muladd_small,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT, fma_f32
+from .controller.intrinsics import _LANE_SHIFT, _bits_f32, _f32_bits, fma_f32
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
 
 F32 = np.float32
 _NEG_ZERO = F32(-0.0)
+_NEG_ZERO_BITS = np.int32(-0x80000000)
 _ONE = F32(1.0)
 _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 
@@ -105,6 +106,17 @@ def _think_block_sums(
 
 
 @functools.cache
+def _lane_row(n_theta: int):
+    """lane_row(lane_theta, j): lane j's n_theta parameters as a tuple of scalars from the
+    parameter-major block copy (written out: an array view per lane would cost a reference
+    count per (edge, lane) and stop vectorisation)."""
+    items = "".join(f"lane_theta[{i * LANES} + j], " for i in range(n_theta))
+    namespace = {}
+    exec(f"def lane_row(lane_theta, j):\n    return ({items})\n", namespace)
+    return numba.njit(inline="always")(namespace["lane_row"])
+
+
+@functools.cache
 def update_block_for(kernel, n_theta: int):
     """The rule update of a block, specialised on a general rule's ``kernel`` (its
     ``n_theta`` named parameters, ``w_max`` included, are its theta) with the rule
@@ -112,45 +124,61 @@ def update_block_for(kernel, n_theta: int):
     ``inline="always"`` (the same float32 operations in the same order, so the same bits),
     so the per-lane loop is straight-line code, not a call per (edge, lane)."""
     inlined = numba.njit(inline="always", error_model="numpy")(kernel.py_func)
+    lane_row = _lane_row(n_theta)
 
     @numba.njit(**_JIT)
     def update_block(
         n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
-        etas, lams, theta, wmax, upd, mr, mn, b, change
+        etas, lams, theta, wmax, upd, mr, mn, b, change, absd, lane_theta
     ):
-        """The rule on every (edge, lane) of block b; per-lane sum of |delta| (plan order).
-        Branch-free (the clip and the OFF->ON mask are selects; w_max = inf never clips)."""
+        """The rule on every (edge, lane) of block b, lanes innermost, then the per-lane
+        sum of |delta| over edges in plan order. Written as ``rollout._update_block`` so
+        that LLVM vectorises it: block views indexed by loop counters, a lane count it
+        does not know, the OFF->ON mask as bit selects; the clip is a select (w_max = inf
+        never clips)."""
         q0 = b * LANES
+        m = n_edges * LANES
+        p_block = P[eo : eo + m]
+        e_block = EL[eo : eo + m]
+        h_block = H[eo : eo + m]
+        w_block = W[wo : wo + m]
         l_eta = etas[q0 : q0 + LANES]
         l_lam = lams[q0 : q0 + LANES]
-        l_theta = theta[q0 : q0 + LANES]
-        l_c = wmax[q0 : q0 + LANES].astype(F32)
+        l_c = wmax[q0 : q0 + LANES]
         l_upd = upd[q0 : q0 + LANES]
         l_mr = mr[q0 : q0 + LANES]
         l_mn = mn[q0 : q0 + LANES]
-        for j in range(LANES):  # lane-major: the lane's settings (theta: a view) once
-            eta, lam, c, u = l_eta[j], l_lam[j], l_c[j], l_upd[j]
-            row = to_fixed_tuple(l_theta[j], n_theta)  # registers, not an array view
-            m_r, m_n = l_mr[j], l_mn[j]
-            total = 0.0
-            for k in range(n_edges):  # |delta| summed over edges in plan order, as before
-                post, pre = edges[2 * k], edges[2 * k + 1]
-                w0 = W0[k]
-                o = eo + k * LANES + j
-                ow = wo + k * LANES + j
-                p = P[o]
+        lanes = l_upd.size  # LANES, unknown to LLVM: it vectorises the loop, not unrolls it
+        for i in range(n_theta):  # the lanes' parameters, parameter-major
+            for j in range(LANES):
+                lane_theta[i * LANES + j] = theta[q0 + j, i]
+        for k in range(n_edges):
+            post, pre = edges[2 * k], edges[2 * k + 1]
+            w0 = W0[k]
+            tag = tags[k]
+            a_row = SA[xo + pre : xo + pre + LANES]
+            b_row = SB[xo + post : xo + post + LANES]
+            q_row = SQ[xo + post : xo + post + LANES]
+            for j in range(lanes):
+                i = k * LANES + j
+                p = p_block[i]
                 p_new, e_new = inlined(
-                    p, EL[o], H[o], SA[xo + pre + j], SB[xo + post + j], SQ[xo + post + j],
-                    W[ow], w0, thinking_steps, eta, lam, row, tags[k], m_r, m_n
+                    p, e_block[i], h_block[i], a_row[j], b_row[j], q_row[j], w_block[i], w0,
+                    thinking_steps, l_eta[j], l_lam[j], lane_row(lane_theta, j), tag, l_mr[j],
+                    l_mn[j]
                 )
-                EL[o] = e_new
+                e_block[i] = e_new
+                c = F32(l_c[j])
                 wc = w0 + p_new
                 p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
                 delta = p_new - p
-                P[o] = p_new if u else p
-                W[ow] = W[ow] + delta if u else W[ow]
-                total += abs(delta) if u else 0.0
-            change[j] = total
+                on = -np.int32(l_upd[j])  # all ones where the rule is on, else 0
+                p_block[i] = _bits_f32((_f32_bits(p_new) & on) | (_f32_bits(p) & ~on))
+                w_block[i] = w_block[i] + _bits_f32(
+                    (_f32_bits(delta) & on) | (_NEG_ZERO_BITS & ~on)
+                )
+                absd[i] = _bits_f32(_f32_bits(abs(delta)) & on)
+        lanes_column_sums(change, absd, 0, n_edges)
 
     return update_block
 
@@ -189,6 +217,8 @@ def _run_batch_general(
     SB = aligned_zeros(nbp * XB, F32)
     SQ = aligned_zeros(nbp * XB, F32)
     change = np.zeros(LANES)
+    absd = aligned_zeros(EB, F32)  # the update's scratch: |delta| per (edge, lane)
+    lane_theta = np.zeros(theta.shape[1] * LANES)
 
     ids = np.zeros(slots, dtype=np.int64)
     offon = np.zeros(slots, dtype=np.bool_)
@@ -267,7 +297,7 @@ def _run_batch_general(
                 update(
                     n_edges, edges, tags, thinking_steps, W, b * WB, P, EL, H, b * EB,
                     w0, SA, SB, SQ, b * XB, s_eta, s_lam, s_theta, s_wmax, s_upd, mr, mn, b,
-                    change
+                    change, absd, lane_theta
                 )
                 for q in range(b * LANES, min((b + 1) * LANES, active)):
                     if in_phase2:
