@@ -254,7 +254,11 @@ def oja_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
 def morphogen_signed(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta_e h, eta_e = eta * g[dominant morphogen of the source]
     (formed in float64, rounded once)."""
-    g = theta[min(tag, MAX_MORPHOGEN_GAINS - 1)]
+    # the gain by selects over the gains, not by a run-time tuple index (which makes the
+    # tuple a stack array and stops the per-lane loop from vectorising)
+    g = theta[0]
+    for i in range(1, MAX_MORPHOGEN_GAINS):
+        g = theta[i] if tag == i or (i == MAX_MORPHOGEN_GAINS - 1 and tag > i) else g
     return _decay_plus(p, lam, np.float32(eta * g), h), e
 
 

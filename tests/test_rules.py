@@ -102,6 +102,26 @@ def test_abcd_scalar_update_equals_hebbian():
         assert np.array_equal(one.view(np.uint32), want.view(np.uint32))
 
 
+def test_morphogen_signed_takes_the_gain_of_the_source_morphogen_or_the_last_one():
+    """The compiled rule (gain chosen by selects) equals the NumPy reference (an index) for
+    every tag, those beyond the eight gains included (they take g7)."""
+    rng = np.random.default_rng(9)
+    gains = rng.uniform(-1.0, 1.0, R.MAX_MORPHOGEN_GAINS)
+    theta = np.append(gains, np.inf)
+    p, h = np.float32(0.25), np.float32(-0.5)
+    for tag in range(R.MAX_MORPHOGEN_GAINS + 4):
+        want, _ = R.morphogen_signed_numpy(
+            np.array([p]), p, np.array([h]), p, p, p, p, p, 4, 0.1, 0.01, theta,
+            np.array([tag]), 0.0, 1.0,
+        )  # fmt: skip
+        got, _ = R.morphogen_signed(
+            p, p, h, p, p, p, p, p, 4, 0.1, 0.01, tuple(theta), tag, 0.0, 1.0
+        )
+        expected = np.float32(0.99) * p + np.float32(0.1 * gains[min(tag, 7)]) * h
+        bits = (np.float32(got), want[0], expected)
+        assert len({b.view(np.uint32) for b in bits}) == 1, (tag, bits)
+
+
 def test_oja_keeps_a_unit_norm_weight_vector_near_unit_norm():
     """A linear neuron y = w.x under Oja's update (through the rule's own function, p the
     plastic part of w = w0 + p): |w| stays near 1 from a unit start."""
