@@ -10,8 +10,9 @@ networks saturate and play one action). Points: the frozen baseline plus 4 plast
 points, evaluated in one call, as sweeps do; the same call on the same networks with
 ``backend="gym"`` (the NumPy controller on real gymnasium) is the gymnasium path. One
 core; times are the process's CPU time (``time.process_time``), so other load on the
-machine inflates them little. Both paths spend most of their time in the controller (T = D + 2
-thinking iterations per environment step), not in the environment.
+machine inflates them little; the two paths are timed alternately, best of ``--rounds``,
+so a slow spell of the machine falls on both. Both paths spend most of their time in the
+controller (T = D + 2 thinking iterations per environment step), not in the environment.
 LunarLander has no twin: its row is the gymnasium path only.
 """
 
@@ -68,6 +69,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--networks", type=int, default=2)
     parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     seeds = tuple(range(42, 42 + args.seeds))
     print(f"{'task':<24} {'twin eval/s':>12} {'gym eval/s':>11} {'ratio':>8}  (steps/s twin, gym)")
@@ -81,11 +83,16 @@ def main() -> None:
                 continue
         nets = networks(task, args.networks)
         episodes = Episodes(task, seeds=seeds)
-        gym_rate, gym_steps = rate(nets, episodes, "gym")
+        backends = ("gym", "compiled") if spec.has_twin else ("gym",)
+        best = dict.fromkeys(backends, (0.0, 0.0))
+        for _ in range(args.rounds):  # alternating: a slow spell of the machine hits both
+            for backend in backends:
+                best[backend] = max(best[backend], rate(nets, episodes, backend))
+        gym_rate, gym_steps = best["gym"]
         if not spec.has_twin:
             print(f"{task:<24} {'-':>12} {gym_rate:>11.3f} {'-':>8}  (-, {gym_steps:,.0f})")
             continue
-        twin_rate, twin_steps = rate(nets, episodes, "compiled")
+        twin_rate, twin_steps = best["compiled"]
         print(
             f"{task:<24} {twin_rate:>12.1f} {gym_rate:>11.3f} {twin_rate / gym_rate:>7.0f}x"
             f"  ({twin_steps:,.0f}, {gym_steps:,.0f})"
