@@ -242,6 +242,18 @@ def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_
         FX, FY = FY, FX
 
 
+@numba.njit(inline="always", **_JIT)
+def commit_update(p, p_new, w, on):
+    """(p, w, |delta|) of one (edge, lane) after its rule gave ``p_new``: updated where
+    ``on`` is all ones, kept where it is 0. Bit selects, not a branch, so that LLVM
+    vectorises the lanes loop; where off, delta is replaced by -0 (w + -0 == w for every w,
+    +-0 included)."""
+    delta = p_new - p
+    p_kept = _bits_f32((_f32_bits(p_new) & on) | (_f32_bits(p) & ~on))
+    w_new = w + _bits_f32((_f32_bits(delta) & on) | (_NEG_ZERO_BITS & ~on))
+    return p_kept, w_new, _bits_f32(_f32_bits(abs(delta)) & on)
+
+
 @numba.njit(**_JIT)
 def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd):
     """The rule on every (edge, lane) of a block (lanes innermost, so LLVM vectorises it;
@@ -249,8 +261,7 @@ def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change,
     edges in plan order (the scalar kernel's order)."""
     # Views of the block, indexed from 0 by loop counters: LLVM can then prove every index
     # non-negative (an offset argument plus a counter may be negative, so numba would wrap
-    # it, a select per access that stops vectorisation). Where UPD is off, delta is replaced
-    # by -0 (w + -0 == w for every w, +-0 included), a select instead of a branch.
+    # it, a select per access that stops vectorisation).
     m = n_edges * LANES
     p_block = P[eo : eo + m]
     h_block = H[eo : eo + m]
@@ -265,11 +276,8 @@ def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change,
             i = k * LANES + j
             p = p_block[i]
             p_new = apply_rule(rule, p, h_block[i], w0k, l_eta[j], l_lam[j])
-            delta = p_new - p
             on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
-            p_block[i] = _bits_f32((_f32_bits(p_new) & on) | (_f32_bits(p) & ~on))
-            w_block[i] = w_block[i] + _bits_f32((_f32_bits(delta) & on) | (_NEG_ZERO_BITS & ~on))
-            absd[i] = _bits_f32(_f32_bits(abs(delta)) & on)
+            p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
     lanes_column_sums(change, absd, 0, n_edges)
 
 

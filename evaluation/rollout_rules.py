@@ -33,12 +33,11 @@ from .controller import (
     lanes_muladd_small,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT, _bits_f32, _f32_bits, fma_f32
-from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
+from .controller.intrinsics import _LANE_SHIFT, fma_f32
+from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL, commit_update
 
 F32 = np.float32
 _NEG_ZERO = F32(-0.0)
-_NEG_ZERO_BITS = np.int32(-0x80000000)
 _ONE = F32(1.0)
 _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 
@@ -171,13 +170,8 @@ def update_block_for(kernel, n_theta: int):
                 c = F32(l_c[j])
                 wc = w0 + p_new
                 p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
-                delta = p_new - p
                 on = -np.int32(l_upd[j])  # all ones where the rule is on, else 0
-                p_block[i] = _bits_f32((_f32_bits(p_new) & on) | (_f32_bits(p) & ~on))
-                w_block[i] = w_block[i] + _bits_f32(
-                    (_f32_bits(delta) & on) | (_NEG_ZERO_BITS & ~on)
-                )
-                absd[i] = _bits_f32(_f32_bits(abs(delta)) & on)
+                p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
         lanes_column_sums(change, absd, 0, n_edges)
 
     return update_block

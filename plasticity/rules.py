@@ -256,9 +256,10 @@ def morphogen_signed(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     (formed in float64, rounded once)."""
     # the gain by selects over the gains, not by a run-time tuple index (which makes the
     # tuple a stack array and stops the per-lane loop from vectorising)
+    t = min(tag, MAX_MORPHOGEN_GAINS - 1)  # beyond the gains: the last one
     g = theta[0]
     for i in range(1, MAX_MORPHOGEN_GAINS):
-        g = theta[i] if tag == i or (i == MAX_MORPHOGEN_GAINS - 1 and tag > i) else g
+        g = theta[i] if t == i else g
     return _decay_plus(p, lam, np.float32(eta * g), h), e
 
 
