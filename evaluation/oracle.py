@@ -1,7 +1,11 @@
-"""The slow path: the controller in plain NumPy float32 on a real gymnasium environment.
+"""The slow path: the reference's episode step by step on a real gymnasium environment.
 
-This is the reference's computation written out step by step (spec sections 3-5). It is
-the oracle the compiled rollout is tested against, and it runs any gymnasium task with a
+This is the reference's computation written out (spec sections 3-5): the rules' NumPy
+versions, and the controller's ``tanh(W @ x)`` through the one-vector compiled form
+(``think``; it equals the NumPy model of the reference's BLAS, ``matvec_tanh_numpy``, on
+every CPU, tests/test_controller.py, which is too slow for whole episodes). It is the
+oracle the batched compiled rollout and the twins are tested against, and it runs any
+gymnasium task with a
 Box or Discrete observation space and a Discrete or Box action space (EXTENSIONS.md E1:
 a Box of dimension k reads k outputs, ``action_i = low_i + (x_i + 1) / 2 * (high_i -
 low_i)`` in float64 from the float32 state, passed as a float32 array; Discrete: the
@@ -15,12 +19,7 @@ import numpy as np
 
 from ..development.network import Network
 from ..plasticity.rules import OFF_ON, get_rule
-from .controller import (
-    check_numpy_matches_reference,
-    dense_weights,
-    matvec_tanh_numpy,
-    uses_sequential_sum,
-)
+from .controller import matvec_tanh_raw, prepare_matvec
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL
 
 
@@ -79,6 +78,19 @@ def task_dims(env: gym.Env) -> tuple[int, int]:
     raise ValueError(f"observation space {space} is not Box or Discrete")
 
 
+def controller_of(net: Network):
+    """(edge_order, think): ``think(w[edge_order], x)`` is tanh(W @ x) of ``net`` with
+    weights w (caller order), as the reference computes it."""
+    plan = prepare_matvec(net.n_neurons, net.post, net.pre)
+
+    def think(w_plan: np.ndarray, x: np.ndarray) -> np.ndarray:
+        y = np.empty_like(x)
+        matvec_tanh_raw(plan.code, plan.work, w_plan, x, y)
+        return y
+
+    return plan.edge_order, think
+
+
 def rollout_gym(
     net: Network,
     env: gym.Env,
@@ -90,12 +102,11 @@ def rollout_gym(
 ) -> np.ndarray:
     """One episode from ``env.reset(seed=seed)``; returns the per-episode statistics vector
     (same layout as the compiled rollout's ``stats[point, episode]``)."""
-    check_numpy_matches_reference()  # once per process: is this NumPy the reference's?
     update = get_rule(rule).numpy
     encode = observation_encoder(env.observation_space)
     decode = action_decoder(env.action_space)
     n, n_edges = net.n_neurons, net.n_edges
-    sequential = uses_sequential_sum(n, n_edges)
+    edge_order, think = controller_of(net)
     w0 = net.weight.astype(np.float32)
     w = w0.copy()
     p = np.zeros(n_edges, dtype=np.float32)
@@ -107,10 +118,10 @@ def rollout_gym(
     while True:
         t += 1
         x[net.inputs] = encode(obs)
-        W = dense_weights(n, net.post, net.pre, w)
+        w_plan = w[edge_order]
         h = np.zeros(n_edges, dtype=np.float32)
         for _ in range(net.thinking_steps):
-            y = matvec_tanh_numpy(W, x, sequential)
+            y = think(w_plan, x)
             h += y[net.post] * x[net.pre]
             x = y
         action = decode(x[net.outputs])
@@ -175,7 +186,6 @@ def rollout_gym_general(
     (w_max included), tags per edge the dominant morphogen of its source."""
     from .evaluator import modulatory_neuron
 
-    check_numpy_matches_reference()
     names = list(rule.params)
     w_max = float(theta[names.index("w_max")])
     beta = None if rule.reward_beta is None else float(theta[names.index(rule.reward_beta)])
@@ -185,7 +195,7 @@ def rollout_gym_general(
     n, n_edges = net.n_neurons, net.n_edges
     T = net.thinking_steps
     tags = np.zeros(n_edges, dtype=np.int64) if tags is None else np.asarray(tags, np.int64)
-    sequential = uses_sequential_sum(n, n_edges)
+    edge_order, think = controller_of(net)
     w0 = net.weight.astype(np.float32)
     w = w0.copy()
     p = np.zeros(n_edges, dtype=np.float32)
@@ -199,13 +209,13 @@ def rollout_gym_general(
     while True:
         t += 1
         x[net.inputs] = encode(obs)
-        W = dense_weights(n, net.post, net.pre, w)
+        w_plan = w[edge_order]
         h = np.zeros(n_edges, dtype=np.float32)
         sa = np.zeros(n, dtype=np.float32)
         sb = np.zeros(n, dtype=np.float32)
         sq = np.zeros(n, dtype=np.float32)
         for _ in range(T):
-            y = matvec_tanh_numpy(W, x, sequential)
+            y = think(w_plan, x)
             h += y[net.post] * x[net.pre]
             sa += x
             sb += y

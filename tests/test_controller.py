@@ -1,8 +1,10 @@
 """The compiled controller against what the reference computes, bit for bit.
 
 The reference (spec sections 3, 8; established on the golden episodes): ``W @ x`` as
-NumPy float32 with a C-ordered W (OpenBLAS sgemv_t), or the sequential CSR sum for
-N >= 256 and E < 16 N; then tanh in float64 rounded once to float32.
+NumPy float32 with a C-ordered W (OpenBLAS sgemv_t, as its SkylakeX core sums), or the
+sequential CSR sum for N >= 256 and E < 16 N; then tanh in float64 rounded once to
+float32. ``sgemv_t_numpy`` models that BLAS in plain NumPy, so every test here runs on
+any CPU; this machine's own ``W @ x`` is compared where its OpenBLAS core is SkylakeX.
 """
 
 import math
@@ -13,8 +15,10 @@ from morphoplast.evaluation.controller import (
     LANES,
     MAX_DENSE_N,
     REFERENCE_W_ORDER,
+    blas_is_the_reference,
     check_numpy_matches_reference,
     dense_weights,
+    fma_f32_numpy,
     lanes_iteration,
     lanes_muladd,
     lanes_muladd_exact,
@@ -29,12 +33,14 @@ from morphoplast.evaluation.controller import (
     matvec_tanh_raw,
     prepare_lanes,
     prepare_matvec,
+    sgemv_t_numpy,
     tanh_inplace,
     tanh_numpy,
     tanh_reference,
     uses_sequential_sum,
 )
 from morphoplast.evaluation.controller.blas import sgemv_t_row
+from morphoplast.evaluation.controller.intrinsics import fma_f32
 from numba import njit
 
 F32 = np.float32
@@ -203,8 +209,89 @@ def test_tanh_teeth_numpy_float32_and_the_unguarded_fast_path_differ():
 
 
 # --------------------------------------------------------------------------
-# sgemv_t emulation vs numpy's W @ x
+# The compiled sgemv_t vs its NumPy model (and this machine's BLAS, where it is the
+# reference's)
 # --------------------------------------------------------------------------
+
+
+def reference_product(W, X):
+    """The reference's C-ordered ``W @ x`` for every row of X, from the NumPy model."""
+    return np.stack([sgemv_t_numpy(W, x) for x in X])
+
+
+@njit(cache=True)
+def _fma_compiled(a, b, c, out):
+    for i in range(a.size):
+        out[i] = fma_f32(a[i], b[i], c[i])
+
+
+def test_fma_f32_numpy_rounds_once():
+    """NumPy's fma equals the hardware fma (llvm.fma.f32), including sums that lie within
+    an ulp of a float32 rounding midpoint, where rounding twice (float64, then float32)
+    goes wrong; and the plain float64 route does go wrong there (teeth)."""
+    rng = np.random.default_rng(8)
+    k = 200_000
+    a = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
+    b = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
+    c = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
+    # near midpoints: c cancels a * b down to a float32 midpoint, plus or minus a little
+    p = a.astype(np.float64) * b
+    mid = p.astype(np.float32).astype(np.float64)
+    mid = mid + np.spacing(mid.astype(np.float32)).astype(np.float64) / 2
+    c_mid = (mid - p + rng.normal(size=k) * np.abs(p) * 2.0**-60).astype(np.float32)
+    c[: k // 2] = c_mid[: k // 2]
+    special = np.array([0.0, -0.0, np.inf, -np.inf, 1e-45, -1e-45, 3.4e38], np.float32)
+    a = np.concatenate([a, np.repeat(special, 7)])  # every pair of specials,
+    b = np.concatenate([b, np.tile(special, 7)])  # with a special addend
+    c = np.concatenate([c, rng.choice(special, 49)])
+    want = np.empty_like(a)
+    _fma_compiled(a, b, c, want)
+    with np.errstate(invalid="ignore", over="ignore"):
+        got = fma_f32_numpy(a, b, c)
+        twice = (a.astype(np.float64) * b + c).astype(np.float32)
+    same = (bits(got) == bits(want)) | (np.isnan(got) & np.isnan(want))
+    assert same.all(), f"{np.count_nonzero(~same)} differ, first at {np.flatnonzero(~same)[0]}"
+    assert np.count_nonzero(bits(twice) != bits(want)) > 0
+
+
+def test_numpy_model_of_the_blas_equals_the_compiled_kernels_every_n():
+    """Two writings of blas.py's recipe: ``sgemv_t_numpy`` (dense, lanes at once) and the
+    compiled plan (edges only), on every N of the fuzz below (the model is tied to
+    OpenBLAS itself by the golden episodes and, on a SkylakeX core, by
+    ``test_this_machines_blas_is_the_model``)."""
+    rng = np.random.default_rng(99)
+    for n in list(range(1, 70)) + [97, 100, 127, 128, 129, 130, 257, 420, MAX_DENSE_N]:
+        post, pre, w = _random_network(rng, n, ("sparse", "rows", "dense")[n % 3])
+        plan = prepare_matvec(n, post, pre, dense_order=True)
+        X = _random_x(rng, n, 3)
+        got = _product(plan, w, X)
+        ref = reference_product(dense_weights(n, post, pre, w), X)
+        assert np.array_equal(bits(got), bits(ref)), n
+
+
+def _openblas_core():
+    from threadpoolctl import threadpool_info
+
+    return next(
+        (i.get("architecture") for i in threadpool_info() if i["internal_api"] == "openblas"),
+        None,
+    )
+
+
+def test_this_machines_blas_is_the_model():
+    """On an OpenBLAS SkylakeX core (the reference's), numpy's own ``W @ x`` is the model;
+    other cores sum in other orders, and ``blas_is_the_reference`` says so."""
+    core = _openblas_core()
+    if core != "SkylakeX":
+        assert not blas_is_the_reference()
+        pytest.skip(f"this machine's OpenBLAS core is {core}, not the reference's SkylakeX")
+    assert blas_is_the_reference()
+    rng = np.random.default_rng(4321)
+    for n in range(1, 451):
+        post, pre, w = _random_network(rng, n, ("sparse", "rows", "dense")[n % 3])
+        W = dense_weights(n, post, pre, w)
+        X = _random_x(rng, n, 2)
+        assert np.array_equal(bits(np.stack([W @ x for x in X])), bits(reference_product(W, X)))
 
 
 def _random_x(rng, n, k):
@@ -264,7 +351,7 @@ def test_blas_order_fuzz_every_n():
             assert W.flags["C_CONTIGUOUS"]
             X = _random_x(rng, n, 4)
             got = _product(plan, w, X)
-            ref = np.stack([W @ x for x in X])
+            ref = reference_product(W, X)
             bad = bits(got) != bits(ref)
             n_cases += X.shape[0]
             assert not bad.any(), f"N={n} {kind}: rows {np.unique(np.nonzero(bad)[1])[:10]} differ"
@@ -284,7 +371,7 @@ def test_blas_order_adversarial_cancellation():
         x = np.ones(n, np.float32)
         got = np.empty(n, np.float32)
         matvec_f32(plan, W[post, pre][plan.edge_order], x, got)  # the plan form
-        assert np.array_equal(bits(got), bits(W @ x)), n
+        assert np.array_equal(bits(got), bits(sgemv_t_numpy(W, x))), n
 
 
 def test_blas_order_empty_rows_and_no_edges():
@@ -318,7 +405,7 @@ def test_wrong_orders_differ():
         for _ in range(5):
             post, pre, w = _random_network(rng, n, "dense")
             X = _random_x(rng, n, 4)
-            ref = bits(np.stack([dense_weights(n, post, pre, w) @ x for x in X]))
+            ref = bits(reference_product(dense_weights(n, post, pre, w), X))
             seq = _product(prepare_matvec(n, post, pre, dense_order=False), w, X)
             fortran = np.stack([dense_weights(n, post, pre, w, order="F") @ x for x in X])
             differs["sequential"] += int(np.count_nonzero(bits(seq) != ref))
@@ -337,12 +424,13 @@ def test_wrong_orders_differ():
         w = W[plan.post, plan.pre]
         out = np.empty(n, np.float32)
         matvec_f32_raw(code, plan.work, w, x, out)
-        hits += int(np.count_nonzero(bits(out[20:]) != bits((W @ x)[20:])))
-        assert np.array_equal(bits(out[:20]), bits((W @ x)[:20]))
+        ref = sgemv_t_numpy(W, x)
+        hits += int(np.count_nonzero(bits(out[20:]) != bits(ref[20:])))
+        assert np.array_equal(bits(out[:20]), bits(ref[:20]))
     assert hits > 0
 
 
-def test_numpy_on_this_machine_matches_the_reference():
+def test_numpy_tanh_on_this_machine_is_the_reference_tanh():
     check_numpy_matches_reference()
 
 
@@ -351,8 +439,12 @@ def test_numpy_on_this_machine_matches_the_reference():
 # --------------------------------------------------------------------------
 
 
-def _numpy_episode(net, env, seed, order, tanh, eta=0.0, decay=0.0):
-    """One episode of the reference controller in plain NumPy (W in memory order ``order``)."""
+def _fortran_blas(W, x):
+    return np.asfortranarray(W) @ x  # OpenBLAS sgemv_n: another order
+
+
+def _numpy_episode(net, env, seed, product, tanh, eta=0.0, decay=0.0):
+    """One episode of the reference controller in plain NumPy, the sum ``product(W, x)``."""
     n = net.n_neurons
     w0 = net.weight.astype(np.float32)
     w, p = w0.copy(), np.zeros_like(w0)
@@ -361,10 +453,10 @@ def _numpy_episode(net, env, seed, order, tanh, eta=0.0, decay=0.0):
     total = 0.0
     while True:
         x[net.inputs] = np.asarray(obs, np.float32)
-        W = dense_weights(n, net.post, net.pre, w, order=order)
+        W = dense_weights(n, net.post, net.pre, w)
         h = np.zeros_like(w0)
         for _ in range(net.thinking_steps):
-            y = tanh(W @ x)
+            y = tanh(product(W, x))
             h += y[net.post] * x[net.pre]
             x = y
         obs, reward, terminated, truncated, _ = env.step(int(np.argmax(x[net.outputs])))
@@ -399,9 +491,9 @@ def _golden_case(network_id, name):
 
 
 def test_golden_episodes_need_c_order_and_float64_tanh():
-    """C-ordered W + float64 tanh reproduces the three episodes below; float32 (SIMD) tanh
-    breaks the first two, an F-ordered W the third (the evaluator's tests check all
-    golden episodes with the compiled controller)."""
+    """The C-ordered sgemv_t sum (its NumPy model) + float64 tanh reproduces the three
+    episodes below; float32 (SIMD) tanh breaks the first two, an F-ordered W (sgemv_n) the
+    third (the evaluator's tests check all golden episodes with the compiled controller)."""
     gym = pytest.importorskip("gymnasium")
     assert REFERENCE_W_ORDER == "C"
     env = gym.make("CartPole-v1")
@@ -409,20 +501,22 @@ def test_golden_episodes_need_c_order_and_float64_tanh():
 
     net, episodes = _golden_case(92896, "cartpole_networks")
     for seed, want in episodes:
-        assert _numpy_episode(net, env, seed, "C", tanh_numpy) == want
-    assert any(_numpy_episode(net, env, s, "C", float32_tanh) != want for s, want in episodes)
+        assert _numpy_episode(net, env, seed, sgemv_t_numpy, tanh_numpy) == want
+    assert any(
+        _numpy_episode(net, env, s, sgemv_t_numpy, float32_tanh) != want for s, want in episodes
+    )
 
     net, points = _golden_case(181585, "cartpole_plastic")
     frozen = next(p for p in points if p["eta"] == 0.0)
     want = frozen["rewards"][frozen["seeds"].index(54)]
-    assert _numpy_episode(net, env, 54, "C", tanh_numpy) == want == 130
-    assert _numpy_episode(net, env, 54, "C", float32_tanh) != want
+    assert _numpy_episode(net, env, 54, sgemv_t_numpy, tanh_numpy) == want == 130
+    assert _numpy_episode(net, env, 54, sgemv_t_numpy, float32_tanh) != want
 
     net, points = _golden_case(119087, "cartpole_plastic")
     point = next(p for p in points if (p["eta"], p["decay"]) == (0.2, 0.1))
     want = point["rewards"][point["seeds"].index(56)]
-    assert _numpy_episode(net, env, 56, "C", tanh_numpy, 0.2, 0.1) == want == 476
-    assert _numpy_episode(net, env, 56, "F", tanh_numpy, 0.2, 0.1) != want
+    assert _numpy_episode(net, env, 56, sgemv_t_numpy, tanh_numpy, 0.2, 0.1) == want == 476
+    assert _numpy_episode(net, env, 56, _fortran_blas, tanh_numpy, 0.2, 0.1) != want
 
 
 # --------------------------------------------------------------------------

@@ -15,12 +15,14 @@ against ../shared/golden, see tests/test_controller.py):
   and plastic episode and 99.7% of the non-stationary rows (the rest are
   not understood yet); F order, or NumPy's float32 tanh, each break some.
 
-Nothing here depends on this machine's NumPy: the sum is emulated from the
-edge list with exact single-rounding ``llvm.fma`` where OpenBLAS fuses, and
-``tanh_reference`` is exact by construction (see its docstring). Only the
-plain NumPy version used by the gymnasium oracle (``matvec_tanh_numpy``)
-relies on this machine's NumPy/OpenBLAS, which ``check_numpy_matches_reference``
-verifies.
+Nothing here depends on this machine's NumPy or BLAS: the sum is emulated from
+the edge list with exact single-rounding ``llvm.fma`` where OpenBLAS fuses, and
+``tanh_reference`` is exact by construction (see its docstring). The plain NumPy
+version used by the gymnasium oracle (``matvec_tanh_numpy``) sums with
+``sgemv_t_numpy``, a NumPy model of the same BLAS kernels (this machine's own
+``W @ x`` is the reference's only on an OpenBLAS SkylakeX core:
+``blas_is_the_reference``), and takes this machine's ``np.tanh``, which
+``check_numpy_matches_reference`` verifies.
 
 Two forms of the same computation:
 
@@ -54,7 +56,8 @@ The modules, each readable on its own:
 * ``blas``: where each term of ``W @ x`` lands inside OpenBLAS's ``sgemv_t``;
 * ``plan``: ``MatvecPlan``, ``prepare_matvec`` and the one-vector kernels;
 * ``lanes``: the lockstep form, ``prepare_lanes`` and the ``lanes_*`` operations;
-* ``numpy_reference``: the NumPy references and ``check_numpy_matches_reference``.
+* ``numpy_reference``: the NumPy references (``sgemv_t_numpy``, ``fma_f32_numpy``)
+  and the checks of this machine's NumPy.
 """
 
 from __future__ import annotations
@@ -75,10 +78,13 @@ from .lanes import (
 from .numpy_reference import (
     REFERENCE_W_ORDER,
     NumpyMismatchError,
+    blas_is_the_reference,
     check_numpy_matches_reference,
     dense_weights,
+    fma_f32_numpy,
     matvec_numpy,
     matvec_tanh_numpy,
+    sgemv_t_numpy,
     tanh_numpy,
 )
 from .plan import (
@@ -100,9 +106,11 @@ __all__ = [
     "MatvecPlan",
     "NumpyMismatchError",
     "aligned_zeros",
+    "blas_is_the_reference",
     "check_numpy_matches_reference",
     "dense_weights",
     "fma_f32",
+    "fma_f32_numpy",
     "lanes_column_sums",
     "lanes_flags",
     "lanes_iteration",
@@ -119,6 +127,7 @@ __all__ = [
     "matvec_tanh_raw",
     "prepare_lanes",
     "prepare_matvec",
+    "sgemv_t_numpy",
     "tanh_inplace",
     "tanh_numpy",
     "tanh_reference",
