@@ -163,19 +163,25 @@ def convolve_wrap(field, kernel, out):
     """``scipy.signal.convolve2d(field, kernel, mode="same", boundary="wrap")``, same sum order."""
     X, Y = field.shape
     for x in range(X):
+        rows = ((x + 1) % X, x, (x - 1) % X)  # (x + 1 - a) % X for a = 0, 1, 2
         for y in range(Y):
+            cols = ((y + 1) % Y, y, (y - 1) % Y)
             s = 0.0
             for a in range(3):
                 for b in range(3):
-                    s += kernel[a, b] * field[(x + 1 - a) % X, (y + 1 - b) % Y]
+                    s += kernel[a, b] * field[rows[a], cols[b]]
             out[x, y] = s
 
 
 @numba.njit(cache=True)
 def diffuse(M, kernels, rate, scratch):
-    for k in range(M.shape[0]):
+    n, X, Y = M.shape
+    keep = 1.0 - rate
+    for k in range(n):
         convolve_wrap(M[k], kernels[k], scratch)
-        M[k] = (1.0 - rate) * M[k] + rate * scratch
+        for x in range(X):  # M[k] = (1 - rate) * M[k] + rate * scratch, no temporaries
+            for y in range(Y):
+                M[k, x, y] = keep * M[k, x, y] + rate * scratch[x, y]
 
 
 @numba.njit(cache=True)
@@ -269,7 +275,11 @@ def grow_axons(
     events_src,
     events_tgt,
     events_w,
+    on_axon_mark,
 ):
+    """One growth step of every axon. on_axon_mark: int64[X, Y] scratch, all < 0 at the
+    first call: an axon's cells are marked with the cell's id, so "is this neighbour on
+    the axon?" is one lookup, not a scan of the axon per neighbour."""
     X, Y = guidance.shape
     max_len = axon.shape[1]
     for cell in range(1, counters[0]):
@@ -287,17 +297,15 @@ def grow_axons(
                 axon_len[cell] = 1
                 continue
         if length < max_len:
+            for i in range(length):
+                on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = cell
             best_x = -1
             best_y = -1
             best_value = -np.inf
             for d in range(8):
                 px = (tx + _NEIGHBOURS[d, 0]) % X
                 py = (ty + _NEIGHBOURS[d, 1]) % Y
-                on_axon = False
-                for i in range(length):
-                    if axon[cell, i, 0] == px and axon[cell, i, 1] == py:
-                        on_axon = True
-                        break
+                on_axon = on_axon_mark[px, py] == cell
                 value = guidance[px, py]
                 if not on_axon and value >= growth_threshold and value > best_value:
                     best_x, best_y, best_value = px, py, value
@@ -305,6 +313,8 @@ def grow_axons(
                 axon[cell, length, 0] = best_x
                 axon[cell, length, 1] = best_y
                 axon_len[cell] = length + 1
+            for i in range(length):  # unmark (a later cell may share these grid cells)
+                on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = -1
     return events_src, events_tgt, events_w
 
 
@@ -335,6 +345,7 @@ def advance(
     """Run ``n_steps`` development steps in place; returns the (maybe regrown) event buffers."""
     div, dif, guide, conn, wgt = roles[0], roles[1], roles[2], roles[3], roles[4]
     scratch = np.empty(M.shape[1:])
+    on_axon_mark = np.full(M.shape[1:], -1, dtype=np.int64)
     for _ in range(n_steps):
         secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
         inhibit(M, inhibition)
@@ -355,6 +366,7 @@ def advance(
             events_src,
             events_tgt,
             events_w,
+            on_axon_mark,
         )
     return events_src, events_tgt, events_w
 
@@ -393,39 +405,51 @@ def step(state: GridState, genome: Genome, n_steps: int = 1) -> GridState:
     return state
 
 
-def final_weights(state: GridState) -> dict[tuple[int, int], float]:
-    """The last weight of every connected (source, target) pair."""
+def final_connections(state: GridState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(source, target, weight) of every connected pair, its last weight (a repeated pair
+    overwrites), sorted by (source, target)."""
     k = state.n_events
-    return dict(
-        zip(
-            zip(state.event_source[:k].tolist(), state.event_target[:k].tolist(), strict=True),
-            state.event_weight[:k].tolist(),
-            strict=True,
-        )
-    )
+    source, target = state.event_source[:k], state.event_target[:k]
+    key = source * (int(target.max(initial=0)) + 1) + target  # orders as (source, target)
+    _, last_from_end = np.unique(key[::-1], return_index=True)
+    last = k - 1 - last_from_end
+    return source[last], target[last], state.event_weight[:k][last]
+
+
+def final_weights(state: GridState) -> dict[tuple[int, int], float]:
+    """``final_connections`` as {(source, target): weight}."""
+    source, target, weight = final_connections(state)
+    pairs = zip(source.tolist(), target.tolist(), strict=True)
+    return dict(zip(pairs, weight.tolist(), strict=True))
 
 
 def finish(state: GridState, genome: Genome) -> Connections:
     """The final self-connection step (spec section 2) and the network's arrays."""
-    weights = final_weights(state)
+    source, target, weight = final_connections(state)
     neuron_ids = state.neuron_ids()
     _, _, _, conn, wgt = morphogen_roles(genome.num_morphogens)
     fraction = genome.self_connect_isolated_neurons_fraction
     if fraction > 0:
-        has_input = {target for (_, target) in weights}
-        isolated = [int(c) for c in neuron_ids if int(c) not in has_input]
+        isolated = neuron_ids[~np.isin(neuron_ids, target)].tolist()
         count = int(len(isolated) * fraction)
+        loops = []  # an isolated neuron has no (cell, cell) pair yet: these are new pairs
         for cell in shuffled(isolated, genome.development_seed())[:count]:
             x, y = state.position[cell]
             if state.morphogens[conn, x, y] >= genome.axon_connect_threshold:
-                weights[(cell, cell)] = max(0.01, float(state.morphogens[wgt, x, y]))
-    pairs = sorted(weights)
+                loops.append((cell, max(0.01, float(state.morphogens[wgt, x, y]))))
+        if loops:
+            cells = np.array([c for c, _ in loops], dtype=np.int64)
+            source = np.concatenate([source, cells])
+            target = np.concatenate([target, cells])
+            weight = np.concatenate([weight, [w for _, w in loops]])
+            order = np.lexsort((target, source))
+            source, target, weight = source[order], target[order], weight[order]
     return Connections(
         neuron_ids=neuron_ids,
         positions=state.position[neuron_ids].copy(),
-        source=np.array([p[0] for p in pairs], dtype=np.int64),
-        target=np.array([p[1] for p in pairs], dtype=np.int64),
-        weight=np.array([weights[p] for p in pairs], dtype=np.float64),
+        source=source.astype(np.int64),
+        target=target.astype(np.int64),
+        weight=weight.astype(np.float64),
     )
 
 
