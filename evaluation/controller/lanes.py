@@ -108,17 +108,18 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
 
     # Y row of each (row, lane) chain: the row itself for the leftmost present
     # leaf of the row's reduction tree (the tree's result lands there), else
-    # an extra row.
+    # an extra row (numbered row by row, in tree order within a row).
     present = np.zeros((n, N_LANES), dtype=bool)
     present[row, lane] = True
-    chain_row = np.full((n, N_LANES), -1, dtype=np.int64)
-    n_rows = n
-    for i in np.flatnonzero(present.any(axis=1)):
-        leaves = [j for j in _TREE if present[i, j]]
-        chain_row[i, leaves[0]] = i
-        for j in leaves[1:]:
-            chain_row[i, j] = n_rows
-            n_rows += 1
+    leaves = present[:, _TREE]
+    first = leaves & (np.cumsum(leaves, axis=1) == 1)
+    extra = leaves & ~first
+    extra_row = n - 1 + np.cumsum(extra.ravel()).reshape(n, N_LANES)
+    rows = np.broadcast_to(np.arange(n)[:, None], (n, N_LANES))
+    tree_rows = np.where(first, rows, np.where(extra, extra_row, -1))  # -1: absent
+    chain_row = np.empty((n, N_LANES), dtype=np.int64)
+    chain_row[:, _TREE] = tree_rows
+    n_rows = n + int(np.count_nonzero(extra))
     zero, tmp = n_rows, n_rows + 1
     n_rows += 2
 
@@ -141,22 +142,19 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
     # Reduction adds, level by level over all rows (pairs (l0,l4), (l1,l5), ...,
     # then their sums); a row without any input is set to +0.
     has_main = present.any(axis=1)
-    tail_rows = set()
+    has_tail = np.zeros(n, dtype=bool)
     if mode == MODE_SGEMV_T:
-        tail_rows = {int(code[_HEADER + 2 * e + _TAIL_WIDTH * r]) for r in range(n_extra)}
-    adds = [(i, zero, zero) for i in np.flatnonzero(~has_main) if int(i) not in tail_rows]
-    levels = [[], [], []]
-    for i in np.flatnonzero(present.sum(axis=1) > 1):
-        nodes = [chain_row[i, j] for j in _TREE]  # -1: absent
-        for level in levels:
-            merged = []
-            for a, b in zip(nodes[0::2], nodes[1::2], strict=True):
-                if a >= 0 and b >= 0:
-                    level.append((a, a, b))
-                merged.append(a if a >= 0 else b)
-            nodes = merged
-    adds += levels[0] + levels[1] + levels[2]
-    adds = np.array([(d, a, b, 0) for d, a, b in adds], np.int64).reshape(-1, 4)
+        has_tail[code[_HEADER + 2 * e :: _TAIL_WIDTH][:n_extra]] = True
+    unset = np.flatnonzero(~has_main & ~has_tail)
+    adds = [np.stack([unset, np.full_like(unset, zero), np.full_like(unset, zero)], axis=1)]
+    nodes = tree_rows[present.sum(axis=1) > 1]
+    for _ in range(3):  # the tree's levels, each over all rows
+        a, b = nodes[:, 0::2], nodes[:, 1::2]
+        both = (a >= 0) & (b >= 0)
+        adds.append(np.stack([a[both], a[both], b[both]], axis=1))
+        nodes = np.where(a >= 0, a, b)
+    adds = np.concatenate(adds)
+    adds = np.concatenate([adds, np.zeros((len(adds), 1), np.int64)], axis=1)
 
     # The C tail of sgemv_t_4.c (as in plan.py's matvec_f32_raw); absent weights read W
     # row E (zeros); the row's sum so far is ZERO if it had no lane chains.
