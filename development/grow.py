@@ -302,9 +302,11 @@ def grow_axons(
             best_x = -1
             best_y = -1
             best_value = -np.inf
+            xs = ((tx - 1) % X, tx, (tx + 1) % X)  # (tx + dx) % X for dx = -1, 0, 1
+            ys = ((ty - 1) % Y, ty, (ty + 1) % Y)
             for d in range(8):
-                px = (tx + _NEIGHBOURS[d, 0]) % X
-                py = (ty + _NEIGHBOURS[d, 1]) % Y
+                px = xs[_NEIGHBOURS[d, 0] + 1]
+                py = ys[_NEIGHBOURS[d, 1] + 1]
                 on_axon = on_axon_mark[px, py] == cell
                 value = guidance[px, py]
                 if not on_axon and value >= growth_threshold and value > best_value:
