@@ -12,9 +12,9 @@ Measured on competent published networks (../shared/golden: weak networks end th
 episodes within a few steps and cost next to nothing), one core. Also printed: the
 multiply-adds per second reached (the edges' products the kernel does; and the dense
 N x N products the reference's ``W @ x`` does) next to this core's float32 FMA peak, the
-plain one-episode kernel and the gym oracle (real gymnasium and the NumPy controller;
-it emulates OpenBLAS's summation order in NumPy, slow for 400 neurons: a correctness
-oracle, not the published code) per environment step on the same networks, the
+plain one-episode kernel and the gym oracle (real gymnasium, the one-vector compiled
+controller and the rules' NumPy versions, a step at a time: a correctness oracle, not
+the published code) per environment step on the same networks, the
 profile breakdown of the first network's evaluation (``evaluator_profile.py``: sums, tanh,
 plasticity, physics, bookkeeping, and the roofline line), and the peak memory.
 """

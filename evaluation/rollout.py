@@ -54,7 +54,7 @@ from .controller import (
     lanes_row_flags,
     matvec_tanh,
 )
-from .controller.intrinsics import _JIT, _LANE_SHIFT, _bits_f32, _f32_bits
+from .controller.intrinsics import _JIT, _LANE_SHIFT, SLOW_SUBNORMALS, _bits_f32, _f32_bits
 
 F32 = np.float32
 
@@ -232,6 +232,7 @@ def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_
                 o = ho + k * LANES
                 post, pre = edges[2 * k], edges[2 * k + 1]
                 flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
+                flags = flags if SLOW_SUBNORMALS else 0  # intrinsics.SLOW_SUBNORMALS
                 if flags == 0:
                     lanes_muladd(H, o, Y, xo + post, X, xo + pre, H, o)
                 elif flags & 4 == 0:

@@ -33,7 +33,7 @@ from .controller import (
     lanes_muladd_small,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT, fma_f32
+from .controller.intrinsics import _LANE_SHIFT, SLOW_SUBNORMALS, fma_f32
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL, commit_update
 
 F32 = np.float32
@@ -90,6 +90,7 @@ def _think_block_sums(
             o = ho + k * LANES
             post, pre = edges[2 * k], edges[2 * k + 1]
             flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
+            flags = flags if SLOW_SUBNORMALS else 0  # intrinsics.SLOW_SUBNORMALS
             if flags == 0:
                 lanes_muladd(H, o, Y, xo + post, X, xo + pre, H, o)
             elif flags & 4 == 0:

@@ -84,6 +84,27 @@ def _libm_tanh(typingctx, x):
 
 LANES = 16  # lockstep width: one 512-bit register of float32
 _LANE_SHIFT = 4  # row offset -> row: offset >> _LANE_SHIFT
+
+
+def _subnormals_are_slow() -> bool:
+    """Does a float32 product with subnormal operands or result cost a microcode assist
+    (about 100 cycles) on this CPU? Intel cores: yes, so the kernels route products of
+    tiny rows through the subnormal-safe forms (``lanes_muladd_small`` / ``_exact``: the
+    same bits in more instructions). AMD cores multiply subnormals at full speed, and the
+    plain form is faster there (Acrobot plastic evaluations about 1.3x)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("vendor_id"):
+                    return "AuthenticAMD" not in line
+    except OSError:
+        pass
+    return True
+
+
+# A compile-time constant of the kernels; numba's cache keys its entries on the CPU model,
+# so a cache built on one kind of CPU is not reused on the other.
+SLOW_SUBNORMALS = _subnormals_are_slow()
 _VF = ir.VectorType(ir.FloatType(), LANES)
 _VI = ir.VectorType(ir.IntType(32), LANES)
 _VD = ir.VectorType(ir.DoubleType(), LANES)

@@ -26,6 +26,7 @@ from .intrinsics import (
     _VF,
     _VI,
     LANES,
+    SLOW_SUBNORMALS,
     _check_lane_arrays,
     _lane_ptr,
     _splat,
@@ -381,7 +382,8 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         lanes_fma(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
         k += 4
     for _ in range(meta[_M_MULADD]):
-        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
+        # w * x subnormal only for tiny x; where subnormals are fast, the plain form always
+        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)] if SLOW_SUBNORMALS else 0
         if flags & 6 == 0:
             lanes_muladd(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
         elif flags & 4 == 0:
