@@ -15,7 +15,8 @@ the same network, each part of the lockstep rollout in isolation on one block of
 
 The block counts are the evaluation's environment steps / LANES (the lane refill keeps
 the blocks full). Subnormal-dependent paths follow the real states only approximately,
-so the parts are estimates; they sum to the measured total by construction of the last.
+so the parts are estimates; they sum to the measured total by construction of the last,
+unless they overshoot it (printed: then "the rest" is 0 and the parts are too large).
 The roofline line: the edge multiply-adds the sums do (E x T x episode steps) per second,
 overall and inside the sums alone, against the core's float32 FMA peak.
 """
@@ -211,6 +212,10 @@ def print_breakdown(result: dict, peak: float) -> None:
     print(f"  profile of one evaluate call ({total:.2f} s CPU):")
     for part, seconds in result["parts"].items():
         print(f"    {part:<28} {seconds / total:6.1%}  ({seconds:.3f} s)")
+    explained = sum(result["parts"].values())
+    if explained > total * 1.02:  # "the rest" is then 0: say how far off the estimates are
+        print(f"    (the parts, each timed alone on recorded states, add up to "
+              f"{explained / total:.0%} of the measured total)")  # fmt: skip
     print(
         f"  roofline: {result['edge_macs_per_s'] / 1e9:.2f} G edge multiply-adds/s overall "
         f"({result['edge_macs_per_s'] / peak:.1%} of the {peak / 1e9:.0f} G/s FMA peak); "

@@ -230,12 +230,12 @@ def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len
 
 
 @numba.njit(cache=True)
-def connection_weight(Mw, source_pos, target_pos):
-    """max(0.01, Mw/(1+d)), replaced by max(0.01, Mw/S) when the neighbourhood sum S > 0."""
+def connection_weight(Mw, sx, sy, tx, ty):
+    """max(0.01, Mw/(1+d)) for a source at (sx, sy) and a target at (tx, ty), replaced by
+    max(0.01, Mw/S) when the target's neighbourhood sum S > 0."""
     X, Y = Mw.shape
-    tx, ty = target_pos[0], target_pos[1]
-    dx = source_pos[0] - tx
-    dy = source_pos[1] - ty
+    dx = sx - tx
+    dy = sy - ty
     w = max(0.01, Mw[tx, ty] / (1.0 + np.sqrt(dx * dx + dy * dy)))
     s = 0.0
     for d in range(8):
@@ -246,18 +246,20 @@ def connection_weight(Mw, source_pos, target_pos):
 
 
 @numba.njit(cache=True)
-def _record_event(events_src, events_tgt, events_w, counters, source, target, weight):
-    """Append a connection event, growing the buffers by doubling when full."""
-    k = counters[1]
-    if k == events_src.size:
-        events_src = np.concatenate((events_src, np.zeros_like(events_src)))
-        events_tgt = np.concatenate((events_tgt, np.zeros_like(events_tgt)))
-        events_w = np.concatenate((events_w, np.zeros_like(events_w)))
-    events_src[k] = source
-    events_tgt[k] = target
-    events_w[k] = weight
-    counters[1] = k + 1
-    return events_src, events_tgt, events_w
+def with_event_room(events_src, events_tgt, events_w, used, room):
+    """The event buffers, doubled until ``room`` more events fit after the ``used`` ones
+    (grown here, once per step, so that ``grow_axons`` writes events without returning
+    reallocated arrays, whose reference counting costs more than the step's arithmetic)."""
+    size = events_src.size
+    while size < used + room:
+        size *= 2
+    if size == events_src.size:
+        return events_src, events_tgt, events_w
+    src, tgt, w = np.zeros(size, np.int64), np.zeros(size, np.int64), np.zeros(size)
+    src[:used] = events_src[:used]
+    tgt[:used] = events_tgt[:used]
+    w[:used] = events_w[:used]
+    return src, tgt, w
 
 
 @numba.njit(cache=True)
@@ -277,9 +279,10 @@ def grow_axons(
     events_w,
     on_axon_mark,
 ):
-    """One growth step of every axon. on_axon_mark: int64[X, Y] scratch, all < 0 at the
-    first call: an axon's cells are marked with the cell's id, so "is this neighbour on
-    the axon?" is one lookup, not a scan of the axon per neighbour."""
+    """One growth step of every axon; a connection is appended to the event buffers (room
+    for one per cell: ``with_event_room``). on_axon_mark: int64[X, Y] scratch, all < 0 at
+    the first call: an axon's cells are marked with the cell's id, so "is this neighbour
+    on the axon?" is one lookup, not a scan of the axon per neighbour."""
     X, Y = guidance.shape
     max_len = axon.shape[1]
     for cell in range(1, counters[0]):
@@ -290,10 +293,14 @@ def grow_axons(
         if length > 1:
             target = neuron[tx, ty]
             if target and connect[tx, ty] >= connect_threshold:
-                w = connection_weight(Mw, position[cell], position[target])
-                events_src, events_tgt, events_w = _record_event(
-                    events_src, events_tgt, events_w, counters, cell, target, w
-                )
+                k = counters[1]
+                events_src[k] = cell
+                events_tgt[k] = target
+                events_w[k] = connection_weight(
+                    Mw, position[cell, 0], position[cell, 1], position[target, 0],
+                    position[target, 1]
+                )  # fmt: skip
+                counters[1] = k + 1
                 axon_len[cell] = 1
                 continue
         if length < max_len:
@@ -317,7 +324,6 @@ def grow_axons(
                 axon_len[cell] = length + 1
             for i in range(length):  # unmark (a later cell may share these grid cells)
                 on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = -1
-    return events_src, events_tgt, events_w
 
 
 @numba.njit(cache=True)
@@ -354,7 +360,10 @@ def advance(
         diffuse(M, kernels, diffusion_rate, scratch)
         divide(M[div], division_threshold, progenitor, neuron, position, counters)
         differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
-        events_src, events_tgt, events_w = grow_axons(
+        events_src, events_tgt, events_w = with_event_room(
+            events_src, events_tgt, events_w, counters[1], counters[0]
+        )
+        grow_axons(
             M[guide],
             M[conn],
             M[wgt],
