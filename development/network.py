@@ -68,10 +68,10 @@ class Network:
     def edges(self) -> list[list[Any]]:
         """[source_id, target_id, weight] sorted, as the reference lists them."""
         ids = self.neuron_ids
-        rows = sorted(
-            zip(ids[self.pre].tolist(), ids[self.post].tolist(), self.weight.tolist(), strict=True)
-        )
-        return [list(r) for r in rows]
+        source, target = ids[self.pre], ids[self.post]
+        order = np.lexsort((self.weight, target, source))  # as sorted() orders the triples
+        columns = (source[order].tolist(), target[order].tolist(), self.weight[order].tolist())
+        return [[s, t, w] for s, t, w in zip(*columns, strict=True)]
 
     def to_record(self) -> dict[str, Any]:
         """The JSON record of ``morphoplast develop`` (the golden data's network fields)."""
@@ -152,11 +152,16 @@ def _bfs_diameter(n, starts, targets):
 
 def controller_network(conn: Connections, input_dim: int, output_dim: int) -> Network:
     """Read the controller off developed connections (spec section 3)."""
-    ids = conn.neuron_ids
-    index = {int(c): i for i, c in enumerate(ids)}
-    pre = np.array([index[int(s)] for s in conn.source], dtype=np.int64)
-    post = np.array([index[int(t)] for t in conn.target], dtype=np.int64)
+    ids = np.asarray(conn.neuron_ids, dtype=np.int64)  # ascending
     n = ids.size
+    ends = []
+    for name, c in (("source", conn.source), ("target", conn.target)):
+        c = np.asarray(c, dtype=np.int64)
+        at = np.searchsorted(ids, c)  # the state index of each edge's end
+        if c.size and (n == 0 or not np.array_equal(ids[np.minimum(at, n - 1)], c)):
+            raise KeyError(f"an edge's {name} is not a neuron id")
+        ends.append(at)
+    pre, post = ends
     in_degree = np.bincount(post, minlength=n)
     # smallest in-degree first, ties by ascending id (= ascending state index)
     inputs = np.lexsort((np.arange(n), in_degree))[:input_dim]
