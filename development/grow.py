@@ -162,15 +162,28 @@ def inhibit(M, inhibition):
 def convolve_wrap(field, kernel, out):
     """``scipy.signal.convolve2d(field, kernel, mode="same", boundary="wrap")``, same sum order."""
     X, Y = field.shape
+    k00, k01, k02 = kernel[0, 0], kernel[0, 1], kernel[0, 2]
+    k10, k11, k12 = kernel[1, 0], kernel[1, 1], kernel[1, 2]
+    k20, k21, k22 = kernel[2, 0], kernel[2, 1], kernel[2, 2]
     for x in range(X):
-        rows = ((x + 1) % X, x, (x - 1) % X)  # (x + 1 - a) % X for a = 0, 1, 2
+        # rows (x + 1 - a) % X for a = 0, 1, 2; columns likewise
+        f0, f1, f2, o = field[(x + 1) % X], field[x], field[(x - 1) % X], out[x]
         for y in range(Y):
-            cols = ((y + 1) % Y, y, (y - 1) % Y)
-            s = 0.0
-            for a in range(3):
-                for b in range(3):
-                    s += kernel[a, b] * field[rows[a], cols[b]]
-            out[x, y] = s
+            if y == 0 or y == Y - 1:  # the wrapped columns
+                c0, c2 = (y + 1) % Y, (y - 1) % Y
+            else:
+                c0, c2 = y + 1, y - 1
+            s = 0.0  # the terms in scipy's order: a outer, b inner
+            s += k00 * f0[c0]
+            s += k01 * f0[y]
+            s += k02 * f0[c2]
+            s += k10 * f1[c0]
+            s += k11 * f1[y]
+            s += k12 * f1[c2]
+            s += k20 * f2[c0]
+            s += k21 * f2[y]
+            s += k22 * f2[c2]
+            o[y] = s
 
 
 @numba.njit(cache=True)
