@@ -2,16 +2,16 @@
 
 The dominant morphogen of a neuron is the argmax of the morphogen concentrations of its
 grid cell at the end of development (ties -> lowest index). Development itself is not
-changed: :func:`develop_with_dominant` grows the genome once (``develop_snapshots`` with
-the last step as its only snapshot, the same arithmetic as ``develop``) and returns the
-controller network with its ``dominant`` field set (state order = ascending ids).
+changed: :func:`develop_with_dominant` grows the genome once (``grown_state`` and
+``finish``, as ``develop``) and returns the controller network with its ``dominant``
+field set (state order = ascending ids).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .grow import DEFAULT_LIMITS, develop_snapshots
+from .grow import DEFAULT_LIMITS, finish, grown_state
 from .network import controller_network
 
 
@@ -27,6 +27,6 @@ def dominant_of_state(state, neuron_ids: np.ndarray) -> np.ndarray:
 def develop_with_dominant(genome, input_dim: int, output_dim: int, limits=DEFAULT_LIMITS):
     """The controller of ``genome`` (as ``develop`` + ``controller_network``) with each
     neuron's dominant morphogen attached."""
-    conn, (state,) = develop_snapshots(genome, [genome.max_growth_steps], limits)
-    net = controller_network(conn, input_dim, output_dim)
+    state = grown_state(genome, limits)
+    net = controller_network(finish(state, genome), input_dim, output_dim)
     return net.with_dominant(dominant_of_state(state, net.neuron_ids))

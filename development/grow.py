@@ -477,13 +477,17 @@ def finish(state: GridState, genome: Genome) -> Connections:
     )
 
 
-def develop(genome: Genome, limits: DevelopmentLimits | None = DEFAULT_LIMITS) -> Connections:
-    """Grow ``genome`` into its network; a genome over ``limits`` (None: no limits) raises
-    :class:`DevelopmentLimitError` before any work."""
+def grown_state(genome: Genome, limits: DevelopmentLimits | None = DEFAULT_LIMITS) -> GridState:
+    """The grid after all of ``genome``'s growth steps (before ``finish``); a genome over
+    ``limits`` (None: no limits) raises :class:`DevelopmentLimitError` before any work."""
     if limits is not None:
         limits.check(genome)
-    state = step(GridState.start(genome), genome, genome.max_growth_steps)
-    return finish(state, genome)
+    return step(GridState.start(genome), genome, genome.max_growth_steps)
+
+
+def develop(genome: Genome, limits: DevelopmentLimits | None = DEFAULT_LIMITS) -> Connections:
+    """Grow ``genome`` into its network (``finish`` of ``grown_state``)."""
+    return finish(grown_state(genome, limits), genome)
 
 
 def develop_snapshots(
