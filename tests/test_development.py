@@ -110,3 +110,20 @@ def test_hop_diameter_equals_scipys_shortest_paths():
         graph = csr_matrix((np.ones(pre.size), (pre, post)), shape=(n, n))
         dist = shortest_path(graph, method="D", directed=True, unweighted=True)
         assert hop_diameter(n, pre, post) == int(dist[np.isfinite(dist)].max())
+
+
+def test_controller_network_refuses_an_edge_end_that_is_not_a_neuron():
+    """Edge ends map to state indices by their id; an id that is no neuron is an error,
+    not a silent neighbour's index."""
+    from morphoplast.development.network import Connections, controller_network
+
+    ids = np.array([3, 7, 9])
+    good = Connections(ids, np.zeros((3, 2), np.int64), np.array([3, 9]), np.array([7, 3]),
+                       np.array([0.5, 0.25]))  # fmt: skip
+    net = controller_network(good, 1, 1)
+    assert net.pre.tolist() == [0, 2] and net.post.tolist() == [1, 0]
+    for source, target in (([3, 8], [7, 3]), ([3, 9], [7, 10])):
+        bad = Connections(ids, np.zeros((3, 2), np.int64), np.array(source), np.array(target),
+                          np.array([0.5, 0.25]))  # fmt: skip
+        with pytest.raises(KeyError, match="not a neuron id"):
+            controller_network(bad, 1, 1)
