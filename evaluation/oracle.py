@@ -2,10 +2,10 @@
 
 This is the reference's computation written out (spec sections 3-5): the rules' NumPy
 versions, and the controller's ``tanh(W @ x)`` through the one-vector compiled form
-(``think``; it equals the NumPy model of the reference's BLAS, ``matvec_tanh_numpy``, on
-every CPU, tests/test_controller.py, which is too slow for whole episodes). It is the
-oracle the batched compiled rollout and the twins are tested against, and it runs any
-gymnasium task with a
+(``controller_of``). That form equals the NumPy model of the reference's BLAS
+(``matvec_tanh_numpy``) on every CPU (tests/test_controller.py); the model itself is too
+slow for whole episodes. It is the oracle the batched compiled rollout and the twins are
+tested against, and it runs any gymnasium task with a
 Box or Discrete observation space and a Discrete or Box action space (EXTENSIONS.md E1:
 a Box of dimension k reads k outputs, ``action_i = low_i + (x_i + 1) / 2 * (high_i -
 low_i)`` in float64 from the float32 state, passed as a float32 array; Discrete: the

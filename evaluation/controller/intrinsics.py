@@ -91,7 +91,7 @@ def _subnormals_are_slow() -> bool:
     (about 100 cycles) on this CPU? Intel cores: yes, so the kernels route products of
     tiny rows through the subnormal-safe forms (``lanes_muladd_small`` / ``_exact``: the
     same bits in more instructions). AMD cores multiply subnormals at full speed, and the
-    plain form is faster there (Acrobot plastic evaluations about 1.3x)."""
+    plain form is faster there (Acrobot plastic evaluations about 1.46x)."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
