@@ -279,13 +279,13 @@ def _openblas_core():
 
 
 def test_this_machines_blas_is_the_model():
-    """On an OpenBLAS SkylakeX core (the reference's), numpy's own ``W @ x`` is the model;
-    other cores sum in other orders, and ``blas_is_the_reference`` says so."""
+    """On an OpenBLAS SkylakeX core (the reference's), numpy's own ``W @ x`` is the model,
+    on every N of a fuzz. Other cores (Haswell, Zen, ...) sum in other orders; cores that
+    reuse the SkylakeX kernels (Cooperlake, SapphireRapids) would match and are checked."""
     core = _openblas_core()
-    if core != "SkylakeX":
-        assert not blas_is_the_reference()
-        pytest.skip(f"this machine's OpenBLAS core is {core}, not the reference's SkylakeX")
-    assert blas_is_the_reference()
+    if not blas_is_the_reference():
+        assert core != "SkylakeX", "OpenBLAS's SkylakeX kernels no longer sum as modelled"
+        pytest.skip(f"this machine's OpenBLAS core {core} sums otherwise than SkylakeX's")
     rng = np.random.default_rng(4321)
     for n in range(1, 451):
         post, pre, w = _random_network(rng, n, ("sparse", "rows", "dense")[n % 3])
