@@ -429,14 +429,47 @@ def step(state: GridState, genome: Genome, n_steps: int = 1) -> GridState:
     return state
 
 
+@numba.njit(cache=True)
+def last_event_of_each_pair(source, target, n_ids):
+    """Indices of the last event of every (source, target) pair, pairs ascending (ids in
+    [0, n_ids)): two stable counting sorts (by target, then by source) keep each pair's
+    events in time order, and the last of each run is kept. O(events + ids), any grid."""
+    k = source.size
+    order = np.arange(k)
+    for key in (target, source):
+        start = np.zeros(n_ids + 1, dtype=np.int64)
+        for i in range(k):
+            start[key[i] + 1] += 1
+        for v in range(n_ids):
+            start[v + 1] += start[v]
+        sorted_order = np.empty(k, dtype=np.int64)
+        for i in order:
+            sorted_order[start[key[i]]] = i
+            start[key[i]] += 1
+        order = sorted_order
+    last = np.empty(k, dtype=np.int64)
+    m = 0
+    for j in range(k):
+        i = order[j]
+        if j + 1 == k or source[order[j + 1]] != source[i] or target[order[j + 1]] != target[i]:
+            last[m] = i
+            m += 1
+    return last[:m]
+
+
+def last_event_of_each_pair_numpy(source, target, n_ids):
+    """``last_event_of_each_pair`` in NumPy: np.unique of the reversed pair keys."""
+    key = np.asarray(source, np.int64) * n_ids + np.asarray(target, np.int64)
+    _, last_from_end = np.unique(key[::-1], return_index=True)
+    return key.size - 1 - last_from_end
+
+
 def final_connections(state: GridState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(source, target, weight) of every connected pair, its last weight (a repeated pair
     overwrites), sorted by (source, target)."""
     k = state.n_events
     source, target = state.event_source[:k], state.event_target[:k]
-    key = source * (int(target.max(initial=0)) + 1) + target  # orders as (source, target)
-    _, last_from_end = np.unique(key[::-1], return_index=True)
-    last = k - 1 - last_from_end
+    last = last_event_of_each_pair(source, target, int(state.counters[0]))
     return source[last], target[last], state.event_weight[:k][last]
 
 
@@ -454,7 +487,9 @@ def finish(state: GridState, genome: Genome) -> Connections:
     _, _, _, conn, wgt = morphogen_roles(genome.num_morphogens)
     fraction = genome.self_connect_isolated_neurons_fraction
     if fraction > 0:
-        isolated = neuron_ids[~np.isin(neuron_ids, target)].tolist()
+        has_input = np.zeros(int(state.counters[0]), dtype=bool)
+        has_input[target] = True
+        isolated = neuron_ids[~has_input[neuron_ids]].tolist()
         count = int(len(isolated) * fraction)
         loops = []  # an isolated neuron has no (cell, cell) pair yet: these are new pairs
         for cell in shuffled(isolated, genome.development_seed())[:count]:

@@ -127,3 +127,23 @@ def test_controller_network_refuses_an_edge_end_that_is_not_a_neuron():
                           np.array([0.5, 0.25]))  # fmt: skip
         with pytest.raises(KeyError, match="not a neuron id"):
             controller_network(bad, 1, 1)
+
+
+def test_last_event_of_each_pair_equals_its_numpy_version():
+    """The counting-sort kernel against np.unique: random event streams with many repeats,
+    one id, no events."""
+    from morphoplast.development.grow import (
+        last_event_of_each_pair,
+        last_event_of_each_pair_numpy,
+    )
+
+    rng = np.random.default_rng(17)
+    for n_ids, k in [(2, 0), (2, 5), (5, 40), (30, 2000), (401, 30000)]:
+        source = rng.integers(1, n_ids, k)
+        target = rng.integers(1, n_ids, k)
+        got = last_event_of_each_pair(source, target, n_ids)
+        want = last_event_of_each_pair_numpy(source, target, n_ids)
+        assert got.tolist() == want.tolist()
+        if k:  # each kept event is its pair's last, and every pair is kept once
+            pairs = set(zip(source.tolist(), target.tolist(), strict=True))
+            assert len(got) == len(pairs)
