@@ -90,8 +90,9 @@ def _subnormals_are_slow() -> bool:
     """Does a float32 product with subnormal operands or result cost a microcode assist
     (about 100 cycles) on this CPU? Intel cores: yes, so the kernels route products of
     tiny rows through the subnormal-safe forms (``lanes_muladd_small`` / ``_exact``: the
-    same bits in more instructions). AMD cores multiply subnormals at full speed, and the
-    plain form is faster there (Acrobot plastic evaluations about 1.46x)."""
+    same bits in more instructions). AMD cores take no assist (subnormals cost them a
+    little, not 100 cycles), and the plain form is faster there (Acrobot plastic
+    evaluations about 1.46x)."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
