@@ -48,13 +48,11 @@ from .controller import (
     fma_f32,
     lanes_column_sums,
     lanes_iteration,
-    lanes_muladd,
-    lanes_muladd_exact,
-    lanes_muladd_small,
+    lanes_muladd_guarded,
     lanes_row_flags,
     matvec_tanh,
 )
-from .controller.intrinsics import _JIT, _LANE_SHIFT, SLOW_SUBNORMALS, _bits_f32, _f32_bits
+from .controller.intrinsics import _JIT, _LANE_SHIFT, _bits_f32, _f32_bits
 
 F32 = np.float32
 
@@ -232,13 +230,7 @@ def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_
                 o = ho + k * LANES
                 post, pre = edges[2 * k], edges[2 * k + 1]
                 flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
-                flags = flags if SLOW_SUBNORMALS else 0  # intrinsics.SLOW_SUBNORMALS
-                if flags == 0:
-                    lanes_muladd(H, o, Y, xo + post, X, xo + pre, H, o)
-                elif flags & 4 == 0:
-                    lanes_muladd_small(H, o, Y, xo + post, X, xo + pre, H, o)
-                else:
-                    lanes_muladd_exact(H, o, Y, xo + post, X, xo + pre, H, o)
+                lanes_muladd_guarded(flags, 7, H, o, Y, xo + post, X, xo + pre, H, o)
         X, Y = Y, X
         FX, FY = FY, FX
 

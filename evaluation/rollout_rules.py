@@ -28,12 +28,10 @@ from .controller import (
     aligned_zeros,
     lanes_column_sums,
     lanes_iteration,
-    lanes_muladd,
-    lanes_muladd_exact,
-    lanes_muladd_small,
+    lanes_muladd_guarded,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT, SLOW_SUBNORMALS, fma_f32
+from .controller.intrinsics import _LANE_SHIFT, fma_f32
 from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL, commit_update
 
 F32 = np.float32
@@ -90,13 +88,7 @@ def _think_block_sums(
             o = ho + k * LANES
             post, pre = edges[2 * k], edges[2 * k + 1]
             flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
-            flags = flags if SLOW_SUBNORMALS else 0  # intrinsics.SLOW_SUBNORMALS
-            if flags == 0:
-                lanes_muladd(H, o, Y, xo + post, X, xo + pre, H, o)
-            elif flags & 4 == 0:
-                lanes_muladd_small(H, o, Y, xo + post, X, xo + pre, H, o)
-            else:
-                lanes_muladd_exact(H, o, Y, xo + post, X, xo + pre, H, o)
+            lanes_muladd_guarded(flags, 7, H, o, Y, xo + post, X, xo + pre, H, o)
         # plain float32 adds and products, each written as an fma (a * 1 + c = round(a + c),
         # a * a + -0 = round(a * a)): the same bits, without the slow subnormal assists
         if sums:

@@ -368,6 +368,20 @@ def lanes_row_flags(X, xo, n_rows, F, fo):
 
 
 @njit(inline="always", **_JIT)
+def lanes_muladd_guarded(flags, risky, d, do, a, ao, b, bo, c, co):
+    """``lanes_muladd`` (d = a * b + c) in the form the operands' magnitude flags call
+    for: the plain form unless ``flags & risky`` (a product may be subnormal), then the
+    subnormal-safe ``_small`` or ``_exact`` form (the same bits). Where subnormals are
+    fast (``SLOW_SUBNORMALS`` False) always the plain form, the flags unread."""
+    if not SLOW_SUBNORMALS or flags & risky == 0:
+        lanes_muladd(d, do, a, ao, b, bo, c, co)
+    elif flags & 4 == 0:
+        lanes_muladd_small(d, do, a, ao, b, bo, c, co)
+    else:
+        lanes_muladd_exact(d, do, a, ao, b, bo, c, co)
+
+
+@njit(inline="always", **_JIT)
 def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     """One thinking iteration of LANES state vectors: Y[0:N rows] = tanh(W @ X) per lane.
 
@@ -382,18 +396,10 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         lanes_fma(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
         k += 4
     for _ in range(meta[_M_MULADD]):
-        # w * x subnormal only for tiny x; where subnormals are fast, the plain form always
-        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)] if SLOW_SUBNORMALS else 0
-        if flags & 6 == 0:
-            lanes_muladd(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
-        elif flags & 4 == 0:
-            lanes_muladd_small(
-                Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
-            )
-        else:
-            lanes_muladd_exact(
-                Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
-            )
+        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
+        lanes_muladd_guarded(
+            flags, 6, Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
+        )
         k += 4
     for _ in range(meta[_M_ADD]):
         lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])

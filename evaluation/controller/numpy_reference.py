@@ -62,8 +62,9 @@ def fma_f32_numpy(a, b, c) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def _sgemv_t_schedule(n: int):
-    """(fused[n, 1], columns[T, n, 8]): columns[t, i, l] is the t-th column (ascending)
-    that row i adds into its accumulator lane l, -1 past the lane's last one."""
+    """(fused[n, 1], columns[T, n, 8], rem_start[n]): columns[t, i, l] is the t-th column
+    (ascending) that row i adds into its accumulator lane l, -1 past the lane's last one;
+    rem_start[i] the first of row i's C-tail columns."""
     fused, lane, rem_start = sgemv_t_table(n)
     per_lane = [[np.flatnonzero(lane[i, : rem_start[i]] == k) for k in range(N_LANES)]
                 for i in range(n)]  # fmt: skip
@@ -72,7 +73,7 @@ def _sgemv_t_schedule(n: int):
     for i, row in enumerate(per_lane):
         for k, c in enumerate(row):
             columns[: c.size, i, k] = c
-    return fused[:, None], columns
+    return fused[:, None], columns, rem_start
 
 
 def sgemv_t_numpy(W, x) -> np.ndarray:
@@ -83,8 +84,7 @@ def sgemv_t_numpy(W, x) -> np.ndarray:
     W = np.asarray(W, dtype=np.float32)
     x = np.asarray(x, dtype=np.float32)
     n = W.shape[0]
-    fused, columns = _sgemv_t_schedule(n)
-    _, _, rem_start = sgemv_t_table(n)
+    fused, columns, rem_start = _sgemv_t_schedule(n)
     rows = np.arange(n)[:, None]
     acc = np.zeros((n, N_LANES), np.float32)
     for cols in columns:  # the lanes' t-th columns, every row and lane at once
