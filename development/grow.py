@@ -135,6 +135,16 @@ _ARRAY_FIELDS = (
 
 
 # -- kernels ------------------------------------------------------------------------------
+@numba.njit(inline="always", cache=True)
+def wrap(i, n):
+    """``i % n`` for -1 <= i <= n (a grid neighbour's index), without an integer division."""
+    if i < 0:
+        return i + n
+    if i >= n:
+        return i - n
+    return i
+
+
 @numba.njit(cache=True)
 def secrete(M, progenitor, neuron, progenitor_rates, neuron_rates):
     n, X, Y = M.shape
@@ -158,32 +168,37 @@ def inhibit(M, inhibition):
                         M[i, x, y] = M[i, x, y] * (1.0 - c * M[j, x, y])
 
 
+@numba.njit(inline="always", cache=True)
+def _stencil(k, f0, f1, f2, c0, y, c2):
+    """One cell of ``convolve_wrap`` (k: the kernel's 9 values, row by row): the terms in
+    scipy's order (kernel row outer, column inner), from 0.0 (a -0 sum is +0, as in scipy)."""
+    s = 0.0
+    s += k[0] * f0[c0]
+    s += k[1] * f0[y]
+    s += k[2] * f0[c2]
+    s += k[3] * f1[c0]
+    s += k[4] * f1[y]
+    s += k[5] * f1[c2]
+    s += k[6] * f2[c0]
+    s += k[7] * f2[y]
+    s += k[8] * f2[c2]
+    return s
+
+
 @numba.njit(cache=True)
 def convolve_wrap(field, kernel, out):
     """``scipy.signal.convolve2d(field, kernel, mode="same", boundary="wrap")``, same sum order."""
     X, Y = field.shape
-    k00, k01, k02 = kernel[0, 0], kernel[0, 1], kernel[0, 2]
-    k10, k11, k12 = kernel[1, 0], kernel[1, 1], kernel[1, 2]
-    k20, k21, k22 = kernel[2, 0], kernel[2, 1], kernel[2, 2]
+    k = (kernel[0, 0], kernel[0, 1], kernel[0, 2], kernel[1, 0], kernel[1, 1], kernel[1, 2],
+         kernel[2, 0], kernel[2, 1], kernel[2, 2])  # fmt: skip
     for x in range(X):
-        # rows (x + 1 - a) % X for a = 0, 1, 2; columns likewise
-        f0, f1, f2, o = field[(x + 1) % X], field[x], field[(x - 1) % X], out[x]
-        for y in range(Y):
-            if y == 0 or y == Y - 1:  # the wrapped columns
-                c0, c2 = (y + 1) % Y, (y - 1) % Y
-            else:
-                c0, c2 = y + 1, y - 1
-            s = 0.0  # the terms in scipy's order: a outer, b inner
-            s += k00 * f0[c0]
-            s += k01 * f0[y]
-            s += k02 * f0[c2]
-            s += k10 * f1[c0]
-            s += k11 * f1[y]
-            s += k12 * f1[c2]
-            s += k20 * f2[c0]
-            s += k21 * f2[y]
-            s += k22 * f2[c2]
-            o[y] = s
+        # rows (x + 1 - a) % X for a = 0, 1, 2; columns (y + 1 - b) % Y likewise
+        f0, f1, f2, o = field[wrap(x + 1, X)], field[x], field[wrap(x - 1, X)], out[x]
+        for y in range(1, Y - 1):  # the inner columns
+            o[y] = _stencil(k, f0, f1, f2, y + 1, y, y - 1)
+        o[0] = _stencil(k, f0, f1, f2, wrap(1, Y), 0, Y - 1)  # the wrapped columns
+        if Y > 1:
+            o[Y - 1] = _stencil(k, f0, f1, f2, 0, Y - 1, Y - 2)
 
 
 @numba.njit(cache=True)
@@ -198,10 +213,10 @@ def diffuse(M, kernels, rate, scratch):
 
 
 @numba.njit(cache=True)
-def divide(division, threshold, progenitor, neuron, position, counters):
+def divide(division, threshold, progenitor, neuron, position, counters, chosen):
+    """chosen: int64[X * Y, 2] scratch. The grid is read before any cell is placed (the
+    first loop only chooses), so "occupied" is the state at the start of the step."""
     X, Y = division.shape
-    occupied = (progenitor > 0) | (neuron > 0)
-    chosen = np.empty((X * Y, 2), dtype=np.int64)
     n_chosen = 0
     for x in range(X):
         for y in range(Y):
@@ -210,9 +225,10 @@ def divide(division, threshold, progenitor, neuron, position, counters):
                 best_y = -1
                 best_value = -np.inf
                 for d in range(8):
-                    px = (x + _NEIGHBOURS[d, 0]) % X
-                    py = (y + _NEIGHBOURS[d, 1]) % Y
-                    if not occupied[px, py] and division[px, py] > best_value:
+                    px = wrap(x + _NEIGHBOURS[d, 0], X)
+                    py = wrap(y + _NEIGHBOURS[d, 1], Y)
+                    occupied = progenitor[px, py] > 0 or neuron[px, py] > 0
+                    if not occupied and division[px, py] > best_value:
                         best_x, best_y, best_value = px, py, division[px, py]
                 if best_x >= 0:
                     chosen[n_chosen, 0] = best_x
@@ -247,15 +263,14 @@ def connection_weight(Mw, sx, sy, tx, ty):
     """max(0.01, Mw/(1+d)) for a source at (sx, sy) and a target at (tx, ty), replaced by
     max(0.01, Mw/S) when the target's neighbourhood sum S > 0."""
     X, Y = Mw.shape
-    dx = sx - tx
-    dy = sy - ty
-    w = max(0.01, Mw[tx, ty] / (1.0 + np.sqrt(dx * dx + dy * dy)))
     s = 0.0
     for d in range(8):
-        s += Mw[(tx + _NEIGHBOURS[d, 0]) % X, (ty + _NEIGHBOURS[d, 1]) % Y]
-    if s > 0.0:
-        w = max(0.01, Mw[tx, ty] / s)
-    return w
+        s += Mw[wrap(tx + _NEIGHBOURS[d, 0], X), wrap(ty + _NEIGHBOURS[d, 1], Y)]
+    if s > 0.0:  # (the usual case: the distance form is then not needed)
+        return max(0.01, Mw[tx, ty] / s)
+    dx = sx - tx
+    dy = sy - ty
+    return max(0.01, Mw[tx, ty] / (1.0 + np.sqrt(dx * dx + dy * dy)))
 
 
 @numba.njit(cache=True)
@@ -322,8 +337,8 @@ def grow_axons(
             best_x = -1
             best_y = -1
             best_value = -np.inf
-            xs = ((tx - 1) % X, tx, (tx + 1) % X)  # (tx + dx) % X for dx = -1, 0, 1
-            ys = ((ty - 1) % Y, ty, (ty + 1) % Y)
+            xs = (wrap(tx - 1, X), tx, wrap(tx + 1, X))  # (tx + dx) % X for dx = -1, 0, 1
+            ys = (wrap(ty - 1, Y), ty, wrap(ty + 1, Y))
             for d in range(8):
                 px = xs[_NEIGHBOURS[d, 0] + 1]
                 py = ys[_NEIGHBOURS[d, 1] + 1]
@@ -366,12 +381,13 @@ def advance(
     """Run ``n_steps`` development steps in place; returns the (maybe regrown) event buffers."""
     div, dif, guide, conn, wgt = roles[0], roles[1], roles[2], roles[3], roles[4]
     scratch = np.empty(M.shape[1:])
+    chosen = np.empty((M.shape[1] * M.shape[2], 2), dtype=np.int64)
     on_axon_mark = np.full(M.shape[1:], -1, dtype=np.int64)
     for _ in range(n_steps):
         secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
         inhibit(M, inhibition)
         diffuse(M, kernels, diffusion_rate, scratch)
-        divide(M[div], division_threshold, progenitor, neuron, position, counters)
+        divide(M[div], division_threshold, progenitor, neuron, position, counters, chosen)
         differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
         events_src, events_tgt, events_w = with_event_room(
             events_src, events_tgt, events_w, counters[1], counters[0]
