@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
 
 import llvmlite.binding as llvm
 import numpy as np
@@ -92,7 +93,11 @@ def _subnormals_are_slow() -> bool:
     tiny rows through the subnormal-safe forms (``lanes_muladd_small`` / ``_exact``: the
     same bits in more instructions). AMD cores take no assist (subnormals cost them a
     little, not 100 cycles), and the plain form is faster there (Acrobot plastic
-    evaluations about 1.46x)."""
+    evaluations about 1.46x). ``MORPHOPLAST_SLOW_SUBNORMALS=1`` / ``=0`` sets the answer
+    (e.g. to test the other kind of CPU's kernels; both give the same bits)."""
+    forced = os.environ.get("MORPHOPLAST_SLOW_SUBNORMALS")
+    if forced in ("0", "1"):
+        return forced == "1"
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
