@@ -57,6 +57,11 @@ from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
 #   ADD     d, a, b, -   Y[d] = Y[a] + Y[b]                   (lane reduction)
 #   MUL     d, a, b, -   Y[d] = W[a] * X[b]                   (C tail)
 #
+# In the two edge sections c is ZERO for the first operation of a chain and d
+# otherwise; each section lists its chains' first operations first, and
+# ``lanes_iteration`` runs those with a +0 constant for Y[ZERO] and the others
+# with c = d, reading neither c nor ZERO (one load less per row operation).
+#
 # The 8-lane reduction tree ((l0+l4)+(l1+l5))+((l2+l6)+(l3+l7)) keeps only the
 # adds whose both operands exist: an absent lane is +0 and v + 0 == v (up to
 # the sign of a zero sum, which no later operation can observe: products and
@@ -67,16 +72,19 @@ from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
 OP_FMA, OP_MULADD, OP_ADD, OP_MUL = range(4)
 # meta: N, E, rows of Y, ZERO row, TMP row, then the instruction counts of
 # the four sections (edge FMAs, edge MULADDs, ADDs, tail), each section of
-# 4-word instructions in ``ops`` after the previous one.
+# 4-word instructions in ``ops`` after the previous one, then how many of the
+# edge FMAs and of the edge MULADDs are first operations of their chains.
 _M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range(9)
+_M_FMA_FIRST, _M_MULADD_FIRST = 9, 10
 _TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
 
 
 class LaneProgram(NamedTuple):
     """A network's product in lockstep form (see the notes above ``OP_FMA``).
 
-    meta: int64[9]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
-        counts of edge-FMA, edge-MULADD, ADD and tail instructions.
+    meta: int64[11]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
+        counts of edge-FMA, edge-MULADD, ADD and tail instructions, and of the
+        edge FMAs and MULADDs that start a chain (listed first in their sections).
     ops: int32[4 * total]: the instructions, section after section; tail
         instructions carry their opcode in the last word's high bits (see
         ``lanes_iteration``).
@@ -125,7 +133,8 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
     n_rows += 2
 
     # Edge instructions: each chain in plan order (ascending column), the
-    # chains interleaved by rank (all first operations, then all second ...).
+    # chains interleaved by rank (all first operations, then all second ...;
+    # so a section's first operations come first).
     dest = chain_row[row, lane]
     by_chain = np.argsort(dest, kind="stable")
     rank = np.empty(e_main, np.int64)
@@ -135,10 +144,11 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
         rank[by_chain] = np.arange(e_main) - np.repeat(start, np.diff(np.r_[start, e_main]))
     src = np.where(rank == 0, zero, dest)
     edge_ops = np.stack([dest, k_main, pre[k_main], src], axis=1)
-    sections = []
+    sections, firsts = [], []
     for op in (OP_FMA, OP_MULADD):
         sel = np.flatnonzero(kind == op)
         sections.append(edge_ops[sel[np.lexsort((dest[sel], rank[sel]))]])
+        firsts.append(int(np.count_nonzero(rank[sel] == 0)))
 
     # Reduction adds, level by level over all rows (pairs (l0,l4), (l1,l5), ...,
     # then their sums); a row without any input is set to +0.
@@ -181,10 +191,8 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
     ops = np.concatenate([sections[0] * LANES, sections[1] * LANES, adds * LANES, tail])
     if ops.size and (ops.max() >= 2**31 or (ops[:, 3] & 0xFFFFFF).max() >= 2**24):
         raise ValueError("network too large for the lockstep program's int32 offsets")
-    meta = np.array(
-        [n, e, n_rows, zero, tmp, len(sections[0]), len(sections[1]), len(adds), len(tail)],
-        dtype=np.int64,
-    )
+    counts = [len(sections[0]), len(sections[1]), len(adds), len(tail), *firsts]
+    meta = np.array([n, e, n_rows, zero, tmp, *counts], dtype=np.int64)
     edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
     return LaneProgram(meta, ops.astype(np.int32).ravel(), edges.astype(np.int32).ravel())
 
@@ -322,6 +330,16 @@ lanes_muladd_exact = _lanes_op3(
     "``lanes_muladd``, the same bits, fast on subnormal operands",
     lambda b, x, y, z: b.fadd(z, _emit_mul_exact(b, x, y)),
 )
+lanes_fma_first = _lanes_op2(
+    "lanes_fma_first",
+    "d = fma(a, b, +0) per lane (a chain's first FMA, its accumulator +0)",
+    lambda b, x, y: _emit_fma(b, x, y, _vf(0.0)),
+)
+lanes_muladd_first = _lanes_op2(
+    "lanes_muladd_first",
+    "d = +0 + round(a * b) per lane (a chain's first MULADD, its accumulator +0)",
+    lambda b, x, y: b.fadd(_vf(0.0), _emit_mul(b, x, y)),
+)
 lanes_add = _lanes_op2("lanes_add", "d = a + b per lane", lambda b, x, y: b.fadd(x, y))
 lanes_mul = _lanes_op2("lanes_mul", "d = round(a * b) per lane", _emit_mul)
 
@@ -392,14 +410,26 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     FY[fo + r] receives those of the new state.
     """
     k = 0
-    for _ in range(meta[_M_FMA]):
-        lanes_fma(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3])
+    for _ in range(meta[_M_FMA_FIRST]):  # c = ZERO: the accumulator is +0
+        lanes_fma_first(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2])
         k += 4
-    for _ in range(meta[_M_MULADD]):
+    for _ in range(meta[_M_FMA] - meta[_M_FMA_FIRST]):  # c = d
+        d = yo + ops[k]
+        lanes_fma(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, d)
+        k += 4
+    zero = yo + meta[_M_ZERO] * LANES
+    for _ in range(meta[_M_MULADD_FIRST]):  # c = ZERO
         flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
-        lanes_muladd_guarded(
-            flags, 6, Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + ops[k + 3]
-        )
+        d, a, b = yo + ops[k], wo + ops[k + 1], xo + ops[k + 2]
+        if not SLOW_SUBNORMALS or flags & 6 == 0:
+            lanes_muladd_first(Y, d, W, a, X, b)
+        else:  # the subnormal-safe forms, reading the +0 of row ZERO
+            lanes_muladd_guarded(flags, 6, Y, d, W, a, X, b, Y, zero)
+        k += 4
+    for _ in range(meta[_M_MULADD] - meta[_M_MULADD_FIRST]):  # c = d
+        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]
+        d = yo + ops[k]
+        lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, d)
         k += 4
     for _ in range(meta[_M_ADD]):
         lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])
