@@ -172,6 +172,33 @@ def test_lanes_tanh_leaves_only_flagged_lanes_for_the_caller():
     assert np.array_equal(bits(y[1:8]), bits(glibc_tanh(x[1:8])))
 
 
+def test_lanes_tanh_rows_of_every_mix_of_ranges():
+    """Each range's arithmetic runs only when some lane of the row is in it: every subset of
+    {tiny, float32 range, float64 range, saturated, inf} in one row, in random lanes."""
+    rng = np.random.default_rng(6)
+    pools = [
+        lambda k: rng.uniform(0, 2**-13, k),  # tiny: x itself
+        lambda k: rng.uniform(2**-13, 2**-4, k),  # _tanh_small
+        lambda k: rng.uniform(2**-4, 9.1, k),  # _tanh_mid
+        lambda k: rng.uniform(9.1, 1e4, k),  # +-1
+        lambda k: np.full(k, np.inf),
+    ]
+    for subset in range(1, 1 << len(pools)):
+        chosen = [p for i, p in enumerate(pools) if subset >> i & 1]
+        for _ in range(20):
+            kind = np.r_[np.arange(len(chosen)), rng.integers(0, len(chosen), LANES)][:LANES]
+            x = np.empty(LANES)
+            for i, pool in enumerate(chosen):
+                x[kind == i] = pool(int((kind == i).sum()))
+            x = (x * rng.choice([-1.0, 1.0], LANES))[rng.permutation(LANES)].astype(np.float32)
+            y = x.copy()
+            mask = _lanes_tanh(y, 0) & 0xFFFF
+            for j in range(LANES):
+                if mask >> j & 1:
+                    y[j] = tanh_reference(y[j])
+            assert np.array_equal(bits(y), bits(glibc_tanh(x))), (subset, x)
+
+
 def test_tanh_inplace_every_length_and_offset():
     rng = np.random.default_rng(1)
     for n in range(0, 70):

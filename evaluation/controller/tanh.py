@@ -162,9 +162,9 @@ def lanes_tanh(typingctx, a, offset):
     near a rounding midpoint: a few in a million) and is left unchanged for the
     caller to finish with ``tanh_reference``; bits ``TINY``, ``VERY_TINY`` and
     ``SUBNORMAL`` describe the results (see ``lanes_flags``). Each lane does the
-    arithmetic of its range in ``tanh_reference`` (``_tanh_small`` in float32,
-    subnormal-free: lanes below 2^-13 compute on 0 and keep x, their result;
-    ``_tanh_mid`` in float64, only when some lane needs it).
+    arithmetic of its range in ``tanh_reference``, each range only when some lane of
+    the row is in it (``_tanh_small`` in float32, subnormal-free: the other lanes compute
+    on 0; ``_tanh_mid`` in float64; lanes below 2^-13 keep x, their result).
     """
     _check_lane_arrays(a)
     sig = types.int64(a, types.intp)
@@ -172,11 +172,14 @@ def lanes_tanh(typingctx, a, offset):
     def codegen(context, builder, signature, args):
         b = builder
         i64, mask_ty = ir.IntType(64), ir.IntType(LANES)
+        no_lanes = ir.Constant(mask_ty, 0)
         ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
         x0 = b.load(ptr, align=4)
         ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
         flags = _magnitude_flags(b, ax)  # tiny inputs are their own results
         tiny = b.icmp_unsigned("<", ax, _vi(_IDENT_BITS))
+        big = b.icmp_unsigned(">=", ax, _vi(_SMALL_BITS))  # also inf and NaN
+        small = b.not_(b.or_(tiny, big))
         # Rows whose lanes are all below 2^-13 (common: a neuron far from the inputs
         # is tiny in every episode) keep x as it is: skip the arithmetic.
         all_tiny = b.icmp_unsigned(
@@ -184,35 +187,55 @@ def lanes_tanh(typingctx, a, offset):
         )
         entry = b.block
         work = b.append_basic_block("tanh_lanes_work")
+        small_range = b.append_basic_block("tanh_lanes_small")
+        after_small = b.append_basic_block("tanh_lanes_after_small")
         mid = b.append_basic_block("tanh_lanes_mid")
         join = b.append_basic_block("tanh_lanes_join")
         done = b.append_basic_block("tanh_lanes_done")
         b.cbranch(all_tiny, done, work)
 
-        # [2^-13, 2^-4): _tanh_small on every lane
+        # the float32 range only if some lane is in [2^-13, 2^-4) (rows of saturated
+        # and tiny lanes, common under strong plasticity, skip it)
         b.position_at_end(work)
-        big = b.icmp_unsigned(">=", ax, _vi(_SMALL_BITS))  # also inf and NaN
-        x = b.select(b.or_(tiny, big), _vf(0.0), x0)
+        b.cbranch(b.icmp_unsigned("!=", b.bitcast(small, mask_ty), no_lanes), small_range,
+                  after_small)  # fmt: skip
+
+        # [2^-13, 2^-4): _tanh_small on every lane (others compute on 0)
+        b.position_at_end(small_range)
+        x = b.select(small, x0, _vf(0.0))
         x2 = b.fmul(x, x)
         c = b.fadd(b.fmul(_vf(_C9F), x2), _vf(_C7F))
         c = b.fadd(b.fmul(c, x2), _vf(_C5F))
         c = b.fadd(b.fmul(c, x2), _vf(_C3F))
         corr = b.fmul(x, b.fmul(x2, c))
-        s = b.fadd(x, corr)
-        r = b.fsub(corr, b.fsub(s, x))
-        sb = b.bitcast(s, _VI)
+        s_small = b.fadd(x, corr)
+        r = b.fsub(corr, b.fsub(s_small, x))
+        sb = b.bitcast(s_small, _VI)
         half_ulp = b.bitcast(b.sub(b.and_(sb, _vi(_EXP)), _vi(_TWO24)), _VF)
         bound = b.fadd(b.fmul(_vfabs(b, corr), _vf(_CORR_ERR)), b.fmul(_vfabs(b, x), _vf(_ABS_ERR)))
         near = b.fcmp_ordered("<=", _vfabs(b, b.fsub(_vfabs(b, r), half_ulp)), bound)
         pow2 = b.icmp_unsigned("==", b.and_(sb, _vi(_MANT)), _vi(0))
-        small_suspect = b.and_(b.or_(near, pow2), b.not_(b.or_(tiny, big)))
+        suspect_small = b.and_(b.or_(near, pow2), small)
+        small_end = b.block
+        b.branch(after_small)
+
+        b.position_at_end(after_small)
+        s = b.phi(_VF)
+        s.add_incoming(x0, work)  # no small lane: s is not selected anywhere
+        s.add_incoming(s_small, small_end)
+        small_suspect = b.phi(small.type)
+        small_suspect.add_incoming(ir.Constant(small.type, [0] * LANES), work)
+        small_suspect.add_incoming(suspect_small, small_end)
+        took_small = b.phi(i64)  # for profiling: which ranges were computed
+        took_small.add_incoming(ir.Constant(i64, 0), work)
+        took_small.add_incoming(ir.Constant(i64, _COMPUTED_SMALL), small_end)
         # the float64 range only if some lane is in [2^-4, 9.1) or NaN (saturated
         # lanes, common in strongly driven networks, just take +-1 below)
         sat = b.and_(big, b.icmp_unsigned(">=", ax, _vi(_SAT_BITS)))
         needs_mid = b.xor(big, b.and_(sat, b.icmp_unsigned("<=", ax, _vi(_EXP))))
-        any_mid = b.icmp_unsigned("!=", b.bitcast(needs_mid, mask_ty), ir.Constant(mask_ty, 0))
+        any_mid = b.icmp_unsigned("!=", b.bitcast(needs_mid, mask_ty), no_lanes)
         one = b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
-        work_end = b.block
+        after_small_end = b.block
         b.cbranch(any_mid, mid, join)
 
         # [2^-4, inf] and NaN: _tanh_mid in float64, +-1 from 9.1 on, NaN suspect
@@ -223,18 +246,18 @@ def lanes_tanh(typingctx, a, offset):
 
         b.position_at_end(join)
         big_y = b.phi(_VF)
-        big_y.add_incoming(one, work_end)  # every big lane saturated (or none)
+        big_y.add_incoming(one, after_small_end)  # every big lane saturated (or none)
         big_y.add_incoming(mid_y, mid_end)
         big_suspect = b.phi(mid_suspect.type)
-        big_suspect.add_incoming(ir.Constant(mid_suspect.type, [0] * LANES), work_end)
+        big_suspect.add_incoming(ir.Constant(mid_suspect.type, [0] * LANES), after_small_end)
         big_suspect.add_incoming(mid_suspect, mid_end)
-        took_mid = b.phi(i64)  # for profiling: which ranges were computed
-        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_SMALL), work_end)
-        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_SMALL | _COMPUTED_MID), mid_end)
+        took_mid = b.phi(i64)
+        took_mid.add_incoming(ir.Constant(i64, 0), after_small_end)
+        took_mid.add_incoming(ir.Constant(i64, _COMPUTED_MID), mid_end)
         suspect = b.or_(small_suspect, b.and_(big, big_suspect))
         y = b.select(big, big_y, s)
         b.store(b.select(b.or_(tiny, suspect), x0, y), ptr, align=4)
-        mask = b.or_(b.zext(b.bitcast(suspect, mask_ty), i64), took_mid)
+        mask = b.or_(b.zext(b.bitcast(suspect, mask_ty), i64), b.or_(took_small, took_mid))
         join_end = b.block
         b.branch(done)
 
