@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .intrinsics import (
@@ -204,9 +205,10 @@ def lanes_tanh(typingctx, a, offset):
         b.position_at_end(small_range)
         x = b.select(small, x0, _vf(0.0))
         x2 = b.fmul(x, x)
-        c = b.fadd(b.fmul(_vf(_C9F), x2), _vf(_C7F))
-        c = b.fadd(b.fmul(c, x2), _vf(_C5F))
-        c = b.fadd(b.fmul(c, x2), _vf(_C3F))
+        # Horner with fma: fewer roundings than _tanh_small's, inside the same bound
+        c = _vfma(b, _vf(_C9F), x2, _vf(_C7F))
+        c = _vfma(b, c, x2, _vf(_C5F))
+        c = _vfma(b, c, x2, _vf(_C3F))
         corr = b.fmul(x, b.fmul(x2, c))
         s_small = b.fadd(x, corr)
         r = b.fsub(corr, b.fsub(s_small, x))
@@ -270,6 +272,13 @@ def lanes_tanh(typingctx, a, offset):
     return sig, codegen
 
 
+def _vfma(b, x, y, z):
+    """x * y + z per lane, one rounding (llvm.fma on float32 or float64 vectors)."""
+    name = f"llvm.fma.v{LANES}{'f64' if x.type == _VD else 'f32'}"
+    fn = cgutils.get_or_insert_function(b.module, ir.FunctionType(x.type, [x.type] * 3), name)
+    return b.call(fn, [x, y, z])
+
+
 def _emit_tanh_mid(b, x0, ax):
     """(float32 results, suspect mask) of the lanes with |x| >= 2^-4: ``_tanh_mid`` on
     a clamped to [2^-4, 9.1] (other lanes compute garbage), +-1 from 9.1 to inf,
@@ -290,9 +299,9 @@ def _emit_tanh_mid(b, x0, ax):
     k = b.bitcast(kd, vl)
     kd = b.fsub(kd, cd(_ROUND))
     r = b.fsub(b.fsub(z, b.fmul(kd, cd(_LN2_HI))), b.fmul(kd, cd(_LN2_LO)))
-    p = b.fadd(b.fmul(cd(_E12), r), cd(_E11))
+    p = _vfma(b, cd(_E12), r, cd(_E11))  # Horner with fma: inside _tanh_mid's bound
     for coef in (_E10, _E9, _E8, _E7, _E6, _E5, _E4, _E3, _E2, 1.0, 1.0):
-        p = b.fadd(b.fmul(p, r), cd(coef))
+        p = _vfma(b, p, r, cd(coef))
     t = b.fmul(p, b.bitcast(b.shl(b.add(k, cl(1023)), cl(52)), _VD))
     y = b.fdiv(b.fsub(cd(1.0), t), b.fadd(cd(1.0), t))
     low = b.sub(b.and_(b.bitcast(y, vl), cl(_LOW29)), cl(_MID29))
