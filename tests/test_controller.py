@@ -729,14 +729,17 @@ def test_lanes_equal_the_one_vector_controller_sequential_and_empty():
 
 
 def test_lane_program_prunes_the_reduction_tree():
-    # row 0 uses one lane (no add), row 1 all eight (7 adds), row 2 none (set to +0)
+    # row 0 uses one lane (no add), row 1 all eight (7 adds), row 2 none (set to +0),
+    # row 3 two lanes of one product each (their add fused with one of the products)
     n = 100
-    post = np.r_[np.zeros(3, int), np.ones(16, int)]
-    pre = np.r_[[4, 12, 20], np.arange(4, 20)]  # row 0: columns 4, 12, 20 all in lane 0
+    post = np.r_[np.zeros(3, int), np.ones(16, int), [3, 3]]
+    pre = np.r_[[4, 12, 20], np.arange(4, 20), [4, 5]]  # row 0: columns 4, 12, 20 all in lane 0
     prog = prepare_lanes(prepare_matvec(n, post, pre))
-    n_rows_without_edges = n - 2
+    n_rows_without_edges = n - 3
     assert prog.meta[7] == 7 + n_rows_without_edges  # ADD instructions
-    assert prog.n_rows == n + 7 + 2  # one extra row per extra lane of row 1, ZERO, TMP
+    assert prog.meta[11] == 1  # FUSED instructions
+    assert prog.meta[5] == 3 + 16 + 1  # edge FMAs: all but the fused product
+    assert prog.n_rows == n + 7 + 1 + 2  # one extra row per extra lane of rows 1, 3; ZERO, TMP
 
 
 # --------------------------------------------------------------------------
