@@ -1,7 +1,7 @@
 """morphoplast: MorphoNAS developmental genomes, plastic controllers, population-scale studies."""
 
-from ._kernel_cache import drop_stale_kernel_caches
+from ._kernel_cache import use_digest_cache_dir
 
 __version__ = "0.1.0"
 
-drop_stale_kernel_caches()  # before any kernel module loads its numba cache
+use_digest_cache_dir()  # before any kernel module is imported: numba reads it then

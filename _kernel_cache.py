@@ -1,37 +1,44 @@
-"""Drop numba's cached kernels when any kernel source changes.
+"""numba's disk cache, one directory per version of the kernel sources.
 
 numba keys a cached kernel on its own source file only (numba issue #1833): a kernel that
 inlines code from another module (the rollouts inline the controller's lane operations,
 the tests and benchmarks inline the rollouts) would go on running the old code after that
 module changed, silently giving other bits. So at import the package hashes the sources of
-its kernel packages (and the settings that change what they compile to); when the digest
-differs from the one recorded with the caches, every cached kernel of the tree is deleted
-(they are rebuilt on first use) and the new digest recorded.
+its kernel packages (and the settings that change what they compile to) and points numba
+at a cache directory named by that digest, ``<base>/morphoplast-numba-<digest>``
+(``NUMBA_CACHE_DIR``): changed sources get a new, empty directory, and a process still
+running older sources keeps writing into its own. Child processes (workers, commands run
+by the tests) inherit the base and recompute the digest from their own sources.
 
-This covers numba's default in-tree caches (``__pycache__`` beside the sources: a clone or
-an editable install). A read-only install caches in numba's user-wide directory, keyed on
-installed files that only change all together; with ``NUMBA_CACHE_DIR`` set and sources
-edited in place, clear that directory after pulling changes.
+The base is the ``NUMBA_CACHE_DIR`` the user set, else the package's ``__pycache__`` if it
+is writable, else ``~/.cache/morphoplast``. Directories of other digests not used for a
+day are deleted. With ``NUMBA_CACHE_DIR`` set by us, other numba code in the same process
+caches there too.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
+import sys
+import time
+from collections.abc import MutableMapping
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 KERNEL_PACKAGES = ("development", "envs", "evaluation", "plasticity")
-CACHED_TREES = ("", *KERNEL_PACKAGES, "evo", "runs", "tests", "benchmarks")
 SETTINGS = ("MORPHOPLAST_SLOW_SUBNORMALS",)  # environment that changes the compiled code
-STAMP = ROOT / "__pycache__" / "numba-kernels.digest"
+BASE_ENV = "MORPHOPLAST_NUMBA_CACHE_BASE"  # set once, inherited by child processes
+PREFIX = "morphoplast-numba-"
+KEEP_SECONDS = 24 * 3600  # other digests' directories unused for longer are deleted
 
 
-def kernel_digest(root: Path = ROOT) -> str:
+def kernel_digest(root: Path = ROOT, environ: MutableMapping[str, str] = os.environ) -> str:
     """blake2b of the kernel packages' .py files (paths and contents) and ``SETTINGS``."""
-    h = hashlib.blake2b(digest_size=16)
+    h = hashlib.blake2b(digest_size=12)
     for name in SETTINGS:
-        h.update(f"{name}={os.environ.get(name)}\0".encode())
+        h.update(f"{name}={environ.get(name)}\0".encode())
     for package in KERNEL_PACKAGES:
         for path in sorted((root / package).rglob("*.py")):
             h.update(str(path.relative_to(root)).encode() + b"\0")
@@ -39,42 +46,46 @@ def kernel_digest(root: Path = ROOT) -> str:
     return h.hexdigest()
 
 
-def cached_kernel_files(root: Path = ROOT) -> list[Path]:
-    """numba's index and object files in the tree's ``__pycache__`` directories."""
-    found = []
-    for tree in CACHED_TREES:
-        top = root / tree
-        if tree == "":
-            dirs = [top / "__pycache__"]
-        else:
-            dirs = [d for d in top.rglob("__pycache__") if d.is_dir()] if top.is_dir() else []
-        for d in dirs:
-            found += [*d.glob("*.nbi"), *d.glob("*.nbc")]
-    return found
-
-
-def drop_stale_kernel_caches(root: Path = ROOT, stamp: Path = STAMP) -> bool:
-    """Delete the tree's cached kernels if the sources changed since they were built;
-    True if it did. A tree it cannot write (an installed package) is left as it is, and so
-    is everything under ``NUMBA_CACHE_DIR`` (numba then keeps no caches in the tree)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return False
-    digest = kernel_digest(root)
+def default_base(root: Path = ROOT) -> Path:
+    """The package's ``__pycache__`` if it can be written, else ``~/.cache/morphoplast``."""
+    tree = root / "__pycache__"
     try:
-        if stamp.read_text() == digest:
-            return False
+        tree.mkdir(exist_ok=True)
+        if os.access(tree, os.W_OK):
+            return tree
     except OSError:
         pass
-    for path in cached_kernel_files(root):
+    return Path.home() / ".cache" / "morphoplast"
+
+
+def use_digest_cache_dir(root: Path = ROOT, environ: MutableMapping[str, str] = os.environ) -> Path:
+    """Point numba's cache at this source version's directory (see the module notes)."""
+    base = environ.get(BASE_ENV) or environ.get("NUMBA_CACHE_DIR") or str(default_base(root))
+    environ[BASE_ENV] = base
+    cache_dir = Path(base) / f"{PREFIX}{kernel_digest(root, environ)}"
+    environ["NUMBA_CACHE_DIR"] = str(cache_dir)
+    config = sys.modules.get("numba.core.config")
+    if config is not None:  # numba imported already: it read the environment then
+        config.CACHE_DIR = str(cache_dir)
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        os.utime(cache_dir)  # "used now", for the pruning of other processes
+        prune_other_digests(Path(base), keep=cache_dir.name)
+    except OSError:  # numba reports an unusable cache directory itself
+        pass
+    return cache_dir
+
+
+def prune_other_digests(base: Path, keep: str, now: float | None = None) -> list[Path]:
+    """Delete the other digests' directories under ``base`` unused for ``KEEP_SECONDS``."""
+    now = time.time() if now is None else now
+    removed = []
+    for path in base.glob(f"{PREFIX}*"):
         try:
-            path.unlink()
-        except OSError:  # gone already (another process), or not ours to delete
-            pass
-    try:
-        stamp.parent.mkdir(exist_ok=True)
-        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
-        tmp.write_text(digest)
-        tmp.replace(stamp)
-    except OSError:
-        pass
-    return True
+            stale = path.name != keep and now - path.stat().st_mtime > KEEP_SECONDS
+        except OSError:
+            continue
+        if stale:
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
