@@ -54,8 +54,8 @@ from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
 #
 #   FMA     d, a, b, c   Y[d] = fma(W[a], X[b], Y[c])         (vfmadd rows)
 #   MULADD  d, a, b, c   Y[d] = Y[c] + W[a] * X[b]            (mulps+addps, CSR)
-#   FUSED   d, a, b, c   Y[d] = Y[c] + W[a] * X[b]            (a reduction add of
-#                                                          a one-product chain)
+#   FUSED   d, a, b, c   Y[d] = Y[c] + W[a] * X[b]            (a reduction add
+#                                                          with a one-product chain)
 #   ADD     d, a, b, -   Y[d] = Y[a] + Y[b]                   (lane reduction)
 #   MUL     d, a, b, -   Y[d] = W[a] * X[b]                   (C tail)
 #
@@ -74,21 +74,23 @@ from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
 OP_FMA, OP_MULADD, OP_ADD, OP_MUL = range(4)
 # meta: N, E, rows of Y, ZERO row, TMP row, then the instruction counts of
 # the sections (edge FMAs, edge MULADDs, ADDs, tail), then how many of the
-# edge FMAs and of the edge MULADDs are first operations of their chains, and
-# the count of FUSED instructions; ``ops`` holds the sections' 4-word
-# instructions in the order FMA, MULADD, FUSED, ADD, tail.
+# edge FMAs and of the edge MULADDs are first operations of their chains, the
+# count of FUSED instructions, and the FUSED and the ADD counts of each of the
+# reduction tree's 3 levels; ``ops`` holds the 4-word instructions in the
+# order FMA, MULADD, then per level FUSED and ADD, then the tail.
 _M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range(9)
 _M_FMA_FIRST, _M_MULADD_FIRST, _M_FUSED = 9, 10, 11
+_M_FUSED_LEVEL, _M_ADD_LEVEL = 12, 15  # per tree level: 3 counts each
 _TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
 
 
 class LaneProgram(NamedTuple):
     """A network's product in lockstep form (see the notes above ``OP_FMA``).
 
-    meta: int64[12]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
+    meta: int64[18]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
         counts of edge-FMA, edge-MULADD, ADD and tail instructions, of the
         edge FMAs and MULADDs that start a chain (listed first in their sections),
-        and of FUSED instructions.
+        of FUSED instructions, and of FUSED and of ADD instructions per tree level.
     ops: int32[4 * total]: the instructions, section after section; tail
         instructions carry their opcode in the last word's high bits (see
         ``lanes_iteration``).
@@ -150,40 +152,40 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
     edge_ops = np.stack([dest, k_main, pre[k_main], src], axis=1)
 
     # Reduction adds, level by level over all rows (pairs (l0,l4), (l1,l5), ...,
-    # then their sums); a row without any input is set to +0. An add of two
-    # leaves no add has written yet, one of them a chain of one operation (its
-    # single product), becomes one FUSED multiply-add in that leaf's place:
+    # then their sums); a row without any input is set to +0. An add one of whose
+    # operands is a chain of one operation (its single product) that no add has
+    # written becomes one FUSED multiply-add in that chain's place:
     # Y[a] + fma(w, x, +0) == Y[a] + round(w * x) (up to the sign of a zero sum).
+    # Each level's fused multiply-adds and plain adds run after the level below.
     has_main = present.any(axis=1)
     has_tail = np.zeros(n, dtype=bool)
     if mode == MODE_SGEMV_T:
         has_tail[code[_HEADER + 2 * e :: _TAIL_WIDTH][:n_extra]] = True
     unset = np.flatnonzero(~has_main & ~has_tail)
-    adds = [np.stack([unset, np.full_like(unset, zero), np.full_like(unset, zero)], axis=1)]
+    unset_adds = np.stack([unset, np.full_like(unset, zero), np.full_like(unset, zero)], 1)
     chain_ops = np.bincount(dest, minlength=n_rows)
     op_of_chain = np.full(n_rows, -1, np.int64)
     op_of_chain[dest[rank == 0]] = np.flatnonzero(rank == 0)
     written = np.zeros(n_rows, dtype=bool)  # by an add so far
-    fused, fused_ops = [], []
+    fused_ops, fused_by_level, adds_by_level = [], [], []
     nodes = tree_rows[present.sum(axis=1) > 1]
-    for _ in range(3):  # the tree's levels, each over all rows
+    for level in range(3):  # the tree's levels, each over all rows
         a_all, b_all = nodes[:, 0::2], nodes[:, 1::2]
         both = (a_all >= 0) & (b_all >= 0)
         a, b = a_all[both], b_all[both]
-        leaves = ~written[a] & ~written[b]
-        single_b = leaves & (chain_ops[b] == 1)
-        single_a = leaves & ~single_b & (chain_ops[a] == 1)
+        single_b = ~written[b] & (chain_ops[b] == 1)
+        single_a = ~single_b & ~written[a] & (chain_ops[a] == 1)
+        fused, plain = [], ~(single_a | single_b)
         for sel, product, other in ((single_b, b, a), (single_a, a, b)):
             m = op_of_chain[product[sel]]
             fused.append(np.stack([a[sel], k_main[m], pre[k_main[m]], other[sel]], axis=1))
             fused_ops.append(m)
-        plain = ~(single_a | single_b)
-        adds.append(np.stack([a[plain], a[plain], b[plain]], axis=1))
+        fused_by_level.append(np.concatenate(fused).reshape(-1, 4))
+        plain_adds = np.stack([a[plain], a[plain], b[plain]], axis=1)
+        plain_adds = np.concatenate([unset_adds, plain_adds]) if level == 0 else plain_adds
+        adds_by_level.append(np.c_[plain_adds, np.zeros(len(plain_adds), np.int64)])
         written[a] = True
         nodes = np.where(a_all >= 0, a_all, b_all)
-    adds = np.concatenate(adds)
-    adds = np.concatenate([adds, np.zeros((len(adds), 1), np.int64)], axis=1)
-    fused = np.concatenate(fused).reshape(-1, 4)
     kept = np.ones(e_main, dtype=bool)
     kept[np.concatenate(fused_ops).astype(np.int64)] = False
 
@@ -214,12 +216,14 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
     tail = np.array([t[1:] for t in tail], np.int64).reshape(-1, 4) * LANES
     tail[:, 3] |= opcodes << 24
 
-    ops = np.concatenate(
-        [sections[0] * LANES, sections[1] * LANES, fused * LANES, adds * LANES, tail]
-    )
+    levels = zip(fused_by_level, adds_by_level, strict=True)
+    reduction = [m * LANES for level in levels for m in level]  # each level's fused, adds
+    ops = np.concatenate([sections[0] * LANES, sections[1] * LANES, *reduction, tail])
     if ops.size and (ops.max() >= 2**31 or (ops[:, 3] & 0xFFFFFF).max() >= 2**24):
         raise ValueError("network too large for the lockstep program's int32 offsets")
-    counts = [len(sections[0]), len(sections[1]), len(adds), len(tail), *firsts, len(fused)]
+    n_fused, n_adds = [len(m) for m in fused_by_level], [len(m) for m in adds_by_level]
+    counts = [len(sections[0]), len(sections[1]), sum(n_adds), len(tail), *firsts, sum(n_fused)]
+    counts += [*n_fused, *n_adds]
     meta = np.array([n, e, n_rows, zero, tmp, *counts], dtype=np.int64)
     edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
     return LaneProgram(meta, ops.astype(np.int32).ravel(), edges.astype(np.int32).ravel())
@@ -459,14 +463,15 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         d = yo + ops[k]
         lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, d)
         k += 4
-    for _ in range(meta[_M_FUSED]):  # a leaf's single product added to another leaf
-        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]
-        d, c = yo + ops[k], yo + ops[k + 3]
-        lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, c)
-        k += 4
-    for _ in range(meta[_M_ADD]):
-        lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])
-        k += 4
+    for level in range(3):  # the reduction tree, a level at a time
+        for _ in range(meta[_M_FUSED_LEVEL + level]):  # a chain's single product + a row
+            flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]
+            d, c = yo + ops[k], yo + ops[k + 3]
+            lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, c)
+            k += 4
+        for _ in range(meta[_M_ADD_LEVEL + level]):
+            lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])
+            k += 4
     for _ in range(meta[_M_TAIL]):  # a few rows; opcode in the high bits of word 3
         d = yo + ops[k]
         c = ops[k + 3] & 0xFFFFFF
