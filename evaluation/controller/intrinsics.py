@@ -135,6 +135,13 @@ def _vfabs(builder, v):
     return builder.call(fn, [v])
 
 
+def _vfma(builder, x, y, z):
+    """x * y + z per lane with one rounding (llvm.fma on a float32 or float64 vector)."""
+    name = f"llvm.fma.v{x.type.count}{'f64' if x.type.element == ir.DoubleType() else 'f32'}"
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(x.type, [x.type] * 3), name)
+    return builder.call(fn, [x, y, z])
+
+
 def _check_lane_arrays(*arrays):
     for a in arrays:
         if not (isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float32):

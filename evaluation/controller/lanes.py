@@ -31,6 +31,7 @@ from .intrinsics import (
     _lane_ptr,
     _splat,
     _vf,
+    _vfma,
     _vi,
 )
 from .plan import _HEADER, _TAIL_WIDTH, MODE_SEQUENTIAL, MODE_SGEMV_T, MatvecPlan
@@ -266,13 +267,6 @@ def _lanes_op2(name, doc, emit):
     return op
 
 
-def _emit_fma(builder, a, b, c):
-    fn = cgutils.get_or_insert_function(
-        builder.module, ir.FunctionType(_VF, [_VF] * 3), f"llvm.fma.v{LANES}f32"
-    )
-    return builder.call(fn, [a, b, c])
-
-
 # Subnormal numbers. The controller's states are often tiny (neurons far from the
 # inputs: the developed weights are all near 1/8), so products, Hebbian products above
 # all, often round to subnormals or have subnormal operands. On x86 cores a float32
@@ -324,7 +318,7 @@ def _emit_mul_small(builder, a, b):
     b_ = builder
     sign = b_.and_(b_.xor(b_.bitcast(a, _VI), b_.bitcast(b, _VI)), _vi(_SIGN))
     c = b_.bitcast(b_.or_(sign, _vi(0x00800000)), _VF)
-    t = b_.and_(b_.bitcast(_emit_fma(b_, a, b, c), _VI), _vi(_ABS))
+    t = b_.and_(b_.bitcast(_vfma(b_, a, b, c), _VI), _vi(_ABS))
     small = b_.icmp_unsigned("<", t, _vi(0x01000000))  # |t| < 2^-125 (and not NaN)
     tiny = b_.bitcast(b_.or_(b_.sub(t, _vi(0x00800000)), sign), _VF)
     big = b_.fmul(b_.select(_opaque_mask(b_, small), _vf(0.0), a), b)
@@ -346,7 +340,7 @@ def _emit_mul_exact(builder, a, b):
     return b_.select(small, tiny, big)
 
 
-lanes_fma = _lanes_op3("lanes_fma", "d = fma(a, b, c) per lane, single rounding", _emit_fma)
+lanes_fma = _lanes_op3("lanes_fma", "d = fma(a, b, c) per lane, single rounding", _vfma)
 lanes_muladd = _lanes_op3(
     "lanes_muladd",
     "d = c + round(a * b) per lane (not fused)",
@@ -365,7 +359,7 @@ lanes_muladd_exact = _lanes_op3(
 lanes_fma_first = _lanes_op2(
     "lanes_fma_first",
     "d = fma(a, b, +0) per lane (a chain's first FMA, its accumulator +0)",
-    lambda b, x, y: _emit_fma(b, x, y, _vf(0.0)),
+    lambda b, x, y: _vfma(b, x, y, _vf(0.0)),
 )
 lanes_muladd_first = _lanes_op2(
     "lanes_muladd_first",

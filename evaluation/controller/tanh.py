@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
-from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .intrinsics import (
@@ -30,6 +29,7 @@ from .intrinsics import (
     _splat,
     _vf,
     _vfabs,
+    _vfma,
     _vi,
 )
 
@@ -270,13 +270,6 @@ def lanes_tanh(typingctx, a, offset):
         return b.or_(result, flags)
 
     return sig, codegen
-
-
-def _vfma(b, x, y, z):
-    """x * y + z per lane, one rounding (llvm.fma on float32 or float64 vectors)."""
-    name = f"llvm.fma.v{LANES}{'f64' if x.type == _VD else 'f32'}"
-    fn = cgutils.get_or_insert_function(b.module, ir.FunctionType(x.type, [x.type] * 3), name)
-    return b.call(fn, [x, y, z])
 
 
 def _emit_tanh_mid(b, x0, ax):
