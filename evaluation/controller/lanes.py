@@ -181,14 +181,14 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
             m = op_of_chain[product[sel]]
             fused.append(np.stack([a[sel], k_main[m], pre[k_main[m]], other[sel]], axis=1))
             fused_ops.append(m)
-        fused_by_level.append(np.concatenate(fused).reshape(-1, 4))
+        fused_by_level.append(np.concatenate(fused))
         plain_adds = np.stack([a[plain], a[plain], b[plain]], axis=1)
         plain_adds = np.concatenate([unset_adds, plain_adds]) if level == 0 else plain_adds
         adds_by_level.append(np.c_[plain_adds, np.zeros(len(plain_adds), np.int64)])
         written[a] = True
         nodes = np.where(a_all >= 0, a_all, b_all)
     kept = np.ones(e_main, dtype=bool)
-    kept[np.concatenate(fused_ops).astype(np.int64)] = False
+    kept[np.concatenate(fused_ops)] = False
 
     sections, firsts = [], []
     for op in (OP_FMA, OP_MULADD):
