@@ -13,7 +13,7 @@ the gymnasium path.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, partial
 from itertools import product
 
 import numpy as np
@@ -32,7 +32,7 @@ from ..plasticity.rules import (
     runnable_rule,
 )
 from . import rollout as R
-from .controller import prepare_lanes, prepare_matvec
+from .controller import prepare_lanes, prepare_matvec, restrict_plan, rows_reaching
 
 DEFAULT_SEEDS = tuple(range(42, 62))
 
@@ -223,9 +223,23 @@ def check_network_fits(net: Network, spec: TaskSpec) -> None:
 
 
 def evaluate(
-    net: Network, episodes: Episodes, points: Points, backend: str = "compiled"
+    net: Network,
+    episodes: Episodes,
+    points: Points,
+    backend: str = "compiled",
+    weight_changes: bool = True,
 ) -> Evaluation:
-    """Run every (point, seed) episode of ``net``; frozen points are computed once."""
+    """Run every (point, seed) episode of ``net``; frozen points are computed once.
+
+    weight_changes=False: the |delta w| sums are not computed (NaN), and the kernels run
+    only the neurons with a path to an output and the edges into them: nothing else can
+    reach the actions (``controller.rows_reaching``), so every reward and length has the
+    same bits, in less time (competent published Acrobot networks: 29% of the edges on
+    average, 12% in the median; CartPole: 69%). GA fitness needs no more. An evaluation
+    without a plastic point takes this path anyway (its |delta w| is 0 without computing
+    it). Rules with named parameters (which may read a modulatory neuron or neuron sums)
+    always run the whole network.
+    """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
     spec = episodes.spec
@@ -239,7 +253,10 @@ def evaluate(
     values = points.rule_values(episodes.rule)
     rule = runnable_rule(episodes.rule, values)
     if rule.general:
-        return _evaluate_general(net, episodes, points, rule, values, backend)
+        ev = _evaluate_general(net, episodes, points, rule, values, backend)
+        if not weight_changes:
+            ev.dw1_sum[:], ev.dw2_sum[:] = np.nan, np.nan
+        return ev
     frozen = points.frozen(episodes.rule)
     # one row per distinct effective setting: the frozen network, then each plastic point
     keys = [
@@ -252,7 +269,13 @@ def evaluate(
     decays = np.array([0.0 if k is None else k[1] for k in unique])
     protocols = np.array([ALWAYS if k is None else k[2] for k in unique], dtype=np.int64)
     plastic = np.array([k is not None for k in unique])
-    stats = BACKENDS[backend](net, episodes, etas, decays, protocols, plastic)[row_of]
+    outputs_only = not weight_changes or not plastic.any()
+    run = BACKENDS[backend]
+    if outputs_only and backend != "gym":
+        run = partial(run, rows=rows_reaching(net.n_neurons, net.post, net.pre, net.outputs))
+    stats = run(net, episodes, etas, decays, protocols, plastic)[row_of]
+    if not weight_changes:
+        stats[..., [R.DW1, R.DW2]] = np.nan
     return Evaluation(
         points, episodes.seeds,
         rewards=stats[..., R.TOTAL], phase1_rewards=stats[..., R.PHASE1],
@@ -373,9 +396,12 @@ def _run_general_gym(net, episodes, rule, etas, decays, protocols, plastic, thet
     return stats
 
 
-def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True):
+def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True, rows=None):
+    """rows: bool[N], the neurons to compute (``restrict_plan``); None: all."""
     spec = episodes.spec
     plan = prepare_matvec(net.n_neurons, net.post, net.pre)
+    if rows is not None:
+        plan = restrict_plan(plan, rows)
     w0 = np.ascontiguousarray(net.weight.astype(np.float32)[plan.edge_order])
     states0, obs0 = episodes.starts
     params1, params2, switch = episodes.physics
@@ -384,7 +410,7 @@ def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True
     if rule is hebbian_decay:
         rule = None  # the published rule compiled in, so the kernel is cached on disk
     if lockstep:
-        prog = prepare_lanes(plan)
+        prog = prepare_lanes(plan, rows)
         network = (prog.meta, prog.ops, prog.edges)
         kernel = R.rollout_points
     else:
@@ -399,8 +425,8 @@ def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True
     return stats
 
 
-def _run_scalar(net, episodes, etas, decays, protocols, plastic):
-    return _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=False)
+def _run_scalar(net, episodes, etas, decays, protocols, plastic, rows=None):
+    return _run_compiled(net, episodes, etas, decays, protocols, plastic, False, rows)
 
 
 def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:

@@ -51,7 +51,7 @@ def network_fitness(
     """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of a network record
     at one plasticity point (eta, lambda and the rule's named parameters ``params``, the
     rule's defaults for the others), whatever encoding produced it."""
-    ev = evaluate(net, task.episodes(), Points.one(eta, decay, params=params))
+    ev = evaluate(net, task.episodes(), Points.one(eta, decay, params=params), weight_changes=False)
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {
         "fitness": float(ev.fitness(task.task)[0]),

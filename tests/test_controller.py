@@ -33,6 +33,8 @@ from morphoplast.evaluation.controller import (
     matvec_tanh_raw,
     prepare_lanes,
     prepare_matvec,
+    restrict_plan,
+    rows_reaching,
     sgemv_t_numpy,
     tanh_inplace,
     tanh_numpy,
@@ -740,6 +742,83 @@ def test_lane_program_prunes_the_reduction_tree():
     assert prog.meta[11] == 1  # FUSED instructions
     assert prog.meta[5] == 3 + 16 + 1  # edge FMAs: all but the fused product
     assert prog.n_rows == n + 7 + 1 + 2  # one extra row per extra lane of rows 1, 3; ZERO, TMP
+
+
+# --------------------------------------------------------------------------
+# Only the rows that reach the outputs
+# --------------------------------------------------------------------------
+
+
+def test_rows_reaching_is_the_closure_over_predecessors():
+    # 0 -> 1 -> 2 -> 5 (target), 3 -> 3 (a loop beside it), 4 -> 0, 5 -> 6 (after the target)
+    post, pre = np.array([1, 2, 5, 3, 0, 6]), np.array([0, 1, 2, 3, 4, 5])
+    assert rows_reaching(7, post, pre, [5]).tolist() == [1, 1, 1, 0, 1, 1, 0]
+    assert rows_reaching(7, post, pre, [3]).tolist() == [0, 0, 0, 1, 0, 0, 0]
+    assert rows_reaching(7, post, pre, [6]).tolist() == [1, 1, 1, 0, 1, 1, 1]
+    rng = np.random.default_rng(30)
+    for _ in range(50):  # closed under predecessors, and each kept row reaches a target
+        n = int(rng.integers(1, 60))
+        post, pre, _w = _random_network(rng, n, "sparse")
+        targets = rng.choice(n, size=min(n, 3), replace=False)
+        keep = rows_reaching(n, post, pre, targets)
+        assert keep[targets].all() and keep[pre[keep[post]]].all()
+        dist = np.full(n, np.inf)  # hops to a target, by relaxing the edges backwards
+        dist[targets] = 0
+        for _ in range(n):
+            np.minimum.at(dist, pre, dist[post] + 1)
+        assert np.array_equal(keep, np.isfinite(dist))
+
+
+def _restricted_case(rng, n, kind, dense_order):
+    post, pre, w = _random_network(rng, n, kind)
+    plan = prepare_matvec(n, post, pre, dense_order=dense_order)
+    keep = rows_reaching(n, post, pre, rng.choice(n, size=max(1, n // 10), replace=False))
+    return plan, restrict_plan(plan, keep), keep, post, pre, w
+
+
+def test_a_restricted_plan_gives_its_rows_the_full_products_bits():
+    rng = np.random.default_rng(31)
+    seen = set()
+    for n in [1, 2, 3, 7, 8, 9, 17, 33, 64, 97, 130, 255, 256, 300, 420]:
+        for kind in ("sparse", "rows", "dense"):
+            for dense_order in (None, True):
+                if n > 255 and dense_order:
+                    continue
+                plan, small, keep, post, pre, w = _restricted_case(rng, n, kind, dense_order)
+                assert small.n_edges == int(keep[post].sum()) and small.order == plan.order
+                assert np.array_equal(np.sort(small.edge_order), np.flatnonzero(keep[post]))
+                X = _random_x(rng, n, 6)
+                full, part = _product(plan, w, X), _product(small, w, X)
+                assert np.array_equal(bits(part[:, keep]), bits(full[:, keep])), (n, kind)
+                assert (part[:, ~keep] == 0).all()
+                seen.add((plan.order, bool(plan.meta[5]), bool((~keep).any())))
+    # both orders, with and without the C tail, with rows left out
+    assert {("C", True, True), ("C", False, True), ("sequential", False, True)} <= seen
+
+
+def test_a_restricted_lane_program_computes_only_its_rows():
+    rng = np.random.default_rng(32)
+    for n, kind, dense_order in [(40, "sparse", True), (101, "rows", True), (300, "sparse", None)]:
+        plan, small, keep, _post, _pre, w = _restricted_case(rng, n, kind, dense_order)
+        full, part = prepare_lanes(plan), prepare_lanes(small, keep)
+        assert part.meta[18] == keep.sum() and full.meta[18] == n
+        X = np.zeros(full.n_rows * LANES, F32)
+        X[: n * LANES] = (rng.normal(0, 1, (n, LANES)) * 0.5).astype(F32).ravel()
+        out = {}
+        for name, prog, p in (("full", full, plan), ("part", part, small)):
+            W = np.zeros((p.n_edges + 1) * LANES, F32)
+            W[: p.n_edges * LANES] = np.repeat(w[p.edge_order], LANES)
+            Y = np.full(prog.n_rows * LANES, np.nan, F32)
+            Y[prog.meta[3] * LANES : (prog.meta[3] + 1) * LANES] = 0.0
+            F = np.zeros(prog.n_rows, np.uint8)
+            _iteration(prog.ops, prog.meta, W, 0, X, 0, Y, 0, F, F.copy(), 0)
+            out[name] = Y[: n * LANES].reshape(n, LANES)
+        assert np.array_equal(bits(out["part"][keep]), bits(out["full"][keep]))
+        assert np.isnan(out["part"][~keep]).all()  # not written
+    with pytest.raises(ValueError, match="every edge's post"):
+        prepare_lanes(plan, np.zeros(n, bool))
+    with pytest.raises(ValueError, match="bool array"):
+        restrict_plan(plan, keep[:-1])
 
 
 # --------------------------------------------------------------------------

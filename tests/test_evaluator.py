@@ -5,7 +5,9 @@ import pytest
 from golden import load_golden
 from morphoplast.development import Genome, grow_network
 from morphoplast.development.network import Network
+from morphoplast.evaluation.controller import rows_reaching
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate, task_fitness
+from morphoplast.evo.fitness import FitnessTask, network_fitness
 from morphoplast.plasticity.rules import OFF_ON
 
 
@@ -137,19 +139,53 @@ def test_every_nonstationary_row_matches_the_reference():
 
 
 def test_ga_individuals_evaluate_to_the_reference_fitness():
+    """Through the GA's own fitness function (rewards only: the part of the network that
+    reaches the outputs) and through the full evaluation."""
     for r in load_golden("ga_individuals"):
         task = "cartpole" if r["task"] == "cartpole" else "acrobot"
         dims = (4, 2) if task == "cartpole" else (6, 3)
         net = grow_network(Genome.from_dict(r["genome"]), *dims)
         switch = r["switch"] or {}
-        episodes = Episodes(
-            task,
-            seeds=r["seeds"],
-            variant=switch.get("variant"),
-            switch_step=switch.get("switch_step"),
+        fitness_task = FitnessTask(
+            task, tuple(r["seeds"]), switch.get("variant"), switch.get("switch_step")
         )
-        ev = evaluate(net, episodes, Points.one(r["eta"], r["decay"]))
-        assert ev.fitness(task)[0] == pytest.approx(r["ref_fitness"], abs=1e-9), r["run_seed"]
+        ga = network_fitness(fitness_task, net, r["eta"], r["decay"])["fitness"]
+        assert ga == pytest.approx(r["ref_fitness"], abs=1e-9), r["run_seed"]
+        ev = evaluate(net, fitness_task.episodes(), Points.one(r["eta"], r["decay"]))
+        assert ev.fitness(task)[0] == ga
+
+
+def _rewards_only_cases():
+    """Golden networks with a part that cannot reach the outputs, and plastic points of
+    every kind (always-on, OFF->ON, a physics switch)."""
+    cases = []
+    for name, task, dims, variant in (
+        ("cartpole_networks", "cartpole", (4, 2), "heavy_pole"),
+        ("acrobot_networks", "acrobot", (6, 3), "link2_mass_2x"),
+    ):
+        records = [r for r in load_golden(name) if r["stratum"] != "weak"]
+        for r in records[:: max(1, len(records) // 6)][:6]:
+            cases.append((Network.from_record(r, *dims), task, variant))
+    return cases
+
+
+def test_rewards_only_evaluation_has_the_same_episodes():
+    points = Points([0.0, -0.05, 0.02, -0.01], [0.0, 0.01, 0.0, 0.05], [0, 0, OFF_ON, 0])
+    pruned = 0
+    for net, task, variant in _rewards_only_cases():
+        live = rows_reaching(net.n_neurons, net.post, net.pre, net.outputs)
+        pruned += not live[net.post].all()
+        for episodes in (
+            Episodes(task, seeds=range(42, 50)),
+            Episodes(task, seeds=range(42, 50), variant=variant, switch_step=60),
+        ):
+            full = evaluate(net, episodes, points)
+            fast = evaluate(net, episodes, points, weight_changes=False)
+            for field in ("rewards", "phase1_rewards", "lengths", "phase1_lengths"):
+                assert np.array_equal(getattr(fast, field), getattr(full, field)), field
+            assert np.isnan(fast.dw1_sum).all() and np.isnan(fast.dw2_sum).all()
+            assert np.isfinite(full.dw1_sum).all() and (full.dw1_sum[1:] > 0).any()
+    assert pruned >= 6  # the cases do leave parts out
 
 
 # -- compiled rollout == plain NumPy controller on real gymnasium ------------------------

@@ -95,6 +95,8 @@ from .plan import (
     matvec_tanh,
     matvec_tanh_raw,
     prepare_matvec,
+    restrict_plan,
+    rows_reaching,
     uses_sequential_sum,
 )
 from .tanh import lanes_flags, lanes_tanh, tanh_inplace, tanh_reference
@@ -129,6 +131,8 @@ __all__ = [
     "matvec_tanh_raw",
     "prepare_lanes",
     "prepare_matvec",
+    "restrict_plan",
+    "rows_reaching",
     "sgemv_t_numpy",
     "tanh_inplace",
     "tanh_numpy",

@@ -82,19 +82,21 @@ OP_FMA, OP_MULADD, OP_ADD, OP_MUL = range(4)
 _M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range(9)
 _M_FMA_FIRST, _M_MULADD_FIRST, _M_FUSED = 9, 10, 11
 _M_FUSED_LEVEL, _M_ADD_LEVEL = 12, 15  # per tree level: 3 counts each
+_M_ROWS_COMPUTED = 18  # how many rows get a sum and tanh (listed after the instructions)
 _TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
 
 
 class LaneProgram(NamedTuple):
     """A network's product in lockstep form (see the notes above ``OP_FMA``).
 
-    meta: int64[18]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
+    meta: int64[19]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
         counts of edge-FMA, edge-MULADD, ADD and tail instructions, of the
         edge FMAs and MULADDs that start a chain (listed first in their sections),
-        of FUSED instructions, and of FUSED and of ADD instructions per tree level.
-    ops: int32[4 * total]: the instructions, section after section; tail
-        instructions carry their opcode in the last word's high bits (see
-        ``lanes_iteration``).
+        of FUSED instructions, of FUSED and of ADD instructions per tree level, and
+        of the rows computed.
+    ops: int32[4 * total + computed rows]: the instructions, section after section
+        (tail instructions carry their opcode in the last word's high bits, see
+        ``lanes_iteration``), then the computed rows, ascending, as offsets.
     edges: int32[2 * E]: (post, pre) of plan edge k, premultiplied by LANES
         (for the plasticity trace ``H[k] += Y[post] * X[pre]``).
     """
@@ -108,10 +110,18 @@ class LaneProgram(NamedTuple):
         return int(self.meta[_M_ROWS])
 
 
-def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
-    """The lockstep program of ``plan``: weights stay in plan order (row k = plan edge k)."""
+def prepare_lanes(plan: MatvecPlan, rows: np.ndarray | None = None) -> LaneProgram:
+    """The lockstep program of ``plan``: weights stay in plan order (row k = plan edge k).
+
+    rows: bool[N], the neurons whose state to compute (None: all); the others' rows of
+    Y are not written. For a plan restricted to them (``restrict_plan``) whose rows are
+    closed under predecessors (``rows_reaching``), no computed row reads another row.
+    """
     code = plan.code
     mode, n, e, e_fused, e_main, n_extra = (int(v) for v in code[:6])
+    computed = np.ones(n, dtype=bool) if rows is None else np.asarray(rows, dtype=bool)
+    if computed.shape != (n,) or not computed[plan.post].all():
+        raise ValueError("rows must be a bool array of the N neurons covering every edge's post")
     slot = code[_HEADER : _HEADER + 2 * e : 2].astype(np.int64)
     pre = code[_HEADER + 1 : _HEADER + 2 * e : 2].astype(np.int64)
     k_main = np.arange(e_main)  # edges summed in lane chains (the rest: sgemv_t's C tail)
@@ -162,7 +172,7 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
     has_tail = np.zeros(n, dtype=bool)
     if mode == MODE_SGEMV_T:
         has_tail[code[_HEADER + 2 * e :: _TAIL_WIDTH][:n_extra]] = True
-    unset = np.flatnonzero(~has_main & ~has_tail)
+    unset = np.flatnonzero(~has_main & ~has_tail & computed)
     unset_adds = np.stack([unset, np.full_like(unset, zero), np.full_like(unset, zero)], 1)
     chain_ops = np.bincount(dest, minlength=n_rows)
     op_of_chain = np.full(n_rows, -1, np.int64)
@@ -224,10 +234,11 @@ def prepare_lanes(plan: MatvecPlan) -> LaneProgram:
         raise ValueError("network too large for the lockstep program's int32 offsets")
     n_fused, n_adds = [len(m) for m in fused_by_level], [len(m) for m in adds_by_level]
     counts = [len(sections[0]), len(sections[1]), sum(n_adds), len(tail), *firsts, sum(n_fused)]
-    counts += [*n_fused, *n_adds]
+    counts += [*n_fused, *n_adds, int(np.count_nonzero(computed))]
     meta = np.array([n, e, n_rows, zero, tmp, *counts], dtype=np.int64)
+    ops = np.concatenate([ops.ravel(), np.flatnonzero(computed) * LANES]).astype(np.int32)
     edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
-    return LaneProgram(meta, ops.astype(np.int32).ravel(), edges.astype(np.int32).ravel())
+    return LaneProgram(meta, ops, edges.astype(np.int32).ravel())
 
 
 def _lanes_codegen(emit, n_operands):
@@ -477,9 +488,10 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         else:
             lanes_add(Y, d, Y, yo + ops[k + 1], Y, yo + ops[k + 2])
         k += 4
-    for r in range(meta[_M_N]):
-        o = yo + r * LANES
+    for _ in range(meta[_M_ROWS_COMPUTED]):  # the computed rows, listed after the tail
+        o = yo + ops[k]
         mask = lanes_tanh(Y, o)
-        FY[fo + r] = (mask >> 16) & 7
+        FY[fo + (ops[k] >> _LANE_SHIFT)] = (mask >> 16) & 7
         if mask & SUSPECTS:
             _finish_lanes(Y, o, mask & SUSPECTS)
+        k += 1

@@ -156,6 +156,63 @@ def prepare_matvec(n_neurons, post, pre, dense_order=None) -> MatvecPlan:
     )
 
 
+def rows_reaching(n_neurons: int, post, pre, targets) -> np.ndarray:
+    """bool[N]: which neurons have a path to one of ``targets`` (the targets included).
+
+    The set is closed under predecessors: every edge into one of its neurons comes from
+    one of its neurons. So the states of these neurons, and the weights and traces of
+    the edges into them, evolve by themselves: the rest of the network cannot change
+    them, under any rule that updates an edge from its own weight, trace and endpoints.
+    """
+    post = np.asarray(post, dtype=np.int64)
+    pre = np.asarray(pre, dtype=np.int64)
+    reach = np.zeros(int(n_neurons), dtype=bool)
+    reach[np.asarray(targets, dtype=np.int64)] = True
+    frontier = reach.copy()
+    while frontier.any():  # one hop backwards per pass
+        step = np.zeros_like(reach)
+        step[pre[frontier[post]]] = True
+        frontier = step & ~reach
+        reach |= step
+    return reach
+
+
+def restrict_plan(plan: MatvecPlan, rows: np.ndarray) -> MatvecPlan:
+    """``plan`` computing only the rows ``rows`` (bool[N]) of ``W @ x``: the plan edges into
+    them, in the same order, slots and C-tail columns, so each of those rows gets exactly
+    the bits of the full product; the other rows read as +0. The sizes stay the full
+    network's (the reference's summation order depends on N); ``edge_order`` still maps
+    plan edges to the caller's (``w_plan = w_caller[edge_order]``)."""
+    code = plan.code
+    mode, n, e, e_fused, e_main, n_extra = (int(v) for v in code[:6])
+    rows = np.asarray(rows, dtype=bool)
+    if rows.shape != (n,):
+        raise ValueError(f"rows must be a bool array of the {n} neurons, got {rows.shape}")
+    kept = np.flatnonzero(rows[plan.post])
+    new_index = np.full(e, -1, np.int64)
+    new_index[kept] = np.arange(kept.size)
+    tail = code[_HEADER + 2 * e :].astype(np.int64).reshape(-1, _TAIL_WIDTH)[:n_extra]
+    tail = tail[rows[tail[:, 0]]]
+    for c in range(3):  # columns present in a kept row are edges into it, so kept
+        present = (tail[:, 2] >> c) & 1 == 1
+        tail[present, 3 + c] = new_index[tail[present, 3 + c]]
+    out = np.zeros(_HEADER + 2 * kept.size + tail.size, dtype=np.uint32)
+    k_fused = int(np.count_nonzero(kept < e_fused))
+    k_main = int(np.count_nonzero(kept < e_main))
+    out[:6] = [mode, n, kept.size, k_fused, k_main, len(tail)]
+    body = code[_HEADER : _HEADER + 2 * e].reshape(e, 2)[kept]
+    out[_HEADER : _HEADER + 2 * kept.size] = body.ravel()
+    out[_HEADER + 2 * kept.size :] = tail.ravel()
+    return plan._replace(
+        n_edges=int(kept.size),
+        meta=out[:_HEADER].astype(np.int64),
+        edge_order=plan.edge_order[kept],
+        post=plan.post[kept],
+        pre=plan.pre[kept],
+        code=out,
+    )
+
+
 # --------------------------------------------------------------------------
 # Kernels (one state vector)
 # --------------------------------------------------------------------------
