@@ -1,19 +1,22 @@
-"""Wall time of full-size CartPole condition-C campaigns, and the eta-sign finding they give.
+"""Wall time of full-size condition-C campaigns, and the eta-sign finding they give.
 
-    python benchmarks/bench_campaign.py [--runs 30] [--ties reference,stable]
-                                        [--generations 200] [--workers 2]
+    python benchmarks/bench_campaign.py [--task cartpole|acrobot] [--runs 30]
+                                        [--ties reference,stable] [--generations 200]
+                                        [--workers 2]
 
-For each tie order, runs condition C for seeds 1000.. (50 individuals x 201 generations)
-through the real campaign code path (toolbox, cache, executor, checkpoints; no MLflow)
-with a local process pool, and prints the wall time and the paper's eta-sign statistics:
-how many final best etas are negative (binomial sign test), their median, and in how many
-runs the best eta's sign changed after the top fitness was first reached. The published
-30 runs give 21/30 negative (p = 0.043), median -0.117, 11 sign changes; each published
-run took 6-7 hours with 8 workers. ``--runs 1`` times a single run.
+For each tie order, runs condition C (CartPole 10x10 or Acrobot 20x20) for seeds 1000..
+(50 individuals x 201 generations) through the real campaign code path (toolbox, cache,
+executor, checkpoints; no MLflow) with a local process pool, and prints the wall time
+and the paper's eta-sign statistics: how many final best etas are negative (binomial
+sign test), their median, and in how many runs the best eta's sign changed after the
+top fitness was first reached. The published 30 CartPole runs give 21/30 negative
+(p = 0.043), median -0.117, 11 sign changes; each took 6-7 hours with 8 workers.
+``--runs 1`` times a single run.
 
-Each run checkpoints under ``--out`` (default ``outputs/bench_campaign/<ties>/<seed>.json``),
-so an interrupted benchmark resumes where it stopped; a run's wall time is the sum of its
-generations' evaluation seconds (breeding is microseconds), so resumed runs are timed too.
+Each run checkpoints under ``--out`` (default ``outputs/bench_campaign/<task>/<ties>/
+<seed>.json``), so an interrupted benchmark resumes where it stopped; a run's wall time
+is the sum of its generations' evaluation seconds (breeding is microseconds), so resumed
+runs are timed too.
 """
 
 from __future__ import annotations
@@ -35,16 +38,20 @@ from morphoplast.runs.compare import sign_changed_after_top, sign_flipped_after_
 PUBLISHED_SECONDS = 6.5 * 3600  # one run, 8 workers
 
 
+GRIDS = {"cartpole": GenomeShape(10, 10), "acrobot": GenomeShape(20, 20)}  # spec section 7
+
+
 def run_campaign(seeds, ties: str, generations: int, executor, task, out: Path):
     """The histories of every run and their total wall time (evaluation seconds)."""
-    toolbox = make_toolbox(make_condition("C", "cartpole"), GenomeShape(10, 10))
+    toolbox = make_toolbox(make_condition("C", task.task), GRIDS[task.task])
     settings = GASettings(population=50, generations=generations, ties=ties)
     evaluate_many = partial(executor.map, partial(individual_fitness, task))
-    (out / ties).mkdir(parents=True, exist_ok=True)
+    out = out / task.task / ties
+    out.mkdir(parents=True, exist_ok=True)
     histories = []
     for seed in seeds:
         t0 = time.perf_counter()
-        result = run_ga(toolbox, settings, seed, evaluate_many, out / ties / f"{seed}.json")
+        result = run_ga(toolbox, settings, seed, evaluate_many, out / f"{seed}.json")
         histories.append(result.history)
         seconds = sum(g["eval_seconds"] for g in result.history)
         print(
@@ -55,7 +62,7 @@ def run_campaign(seeds, ties: str, generations: int, executor, task, out: Path):
     return histories, sum(g["eval_seconds"] for h in histories for g in h)
 
 
-def report(ties: str, histories: list, seconds: float, workers: int) -> None:
+def report(task: str, ties: str, histories: list, seconds: float, workers: int) -> None:
     n, generations = len(histories), len(histories[0])
     final_eta = np.array([h[-1]["best_eta"] for h in histories])
     evaluations = sum(g["evaluations"] for h in histories for g in h)
@@ -68,10 +75,15 @@ def report(ties: str, histories: list, seconds: float, workers: int) -> None:
     test = sign_test(final_eta)
     per_run = seconds / n
     print(f"\nties={ties}: {n} runs x {generations} generations in {seconds:.0f} s")
+    published = (
+        f"; published ~6.5 h per run on 8 workers: "
+        f"{PUBLISHED_SECONDS / (per_run * 201 / generations):.0f}x"
+        if task == "cartpole"
+        else ""
+    )
     print(
         f"  {per_run:.1f} s per run on {workers} workers ({evaluations / seconds:.0f} "
-        f"distinct evaluations/s); published ~6.5 h per run on 8 workers: "
-        f"{PUBLISHED_SECONDS / (per_run * 201 / generations):.0f}x"
+        f"distinct evaluations/s){published}"
     )
     print(
         f"  final best eta: {test['negative']}/{test['negative'] + test['positive']} negative "
@@ -83,19 +95,24 @@ def report(ties: str, histories: list, seconds: float, workers: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", choices=sorted(GRIDS), default="cartpole")
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--ties", default="reference,stable")
     parser.add_argument("--generations", type=int, default=200)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_campaign"))
     args = parser.parse_args()
-    task = FitnessTask("cartpole")
+    task = FitnessTask(args.task)
     seeds = range(1000, 1000 + args.runs)
     executor = make_executor("processes", workers=args.workers)
+    grid = GRIDS[args.task]
     print(f"machine: {os.cpu_count()} cores; {args.workers} worker processes")
-    print(f"condition C, CartPole 10x10, population 50, seeds {seeds[0]}..{seeds[-1]}")
+    print(
+        f"condition C, {args.task} {grid.size_x}x{grid.size_y}, population 50, "
+        f"seeds {seeds[0]}..{seeds[-1]}"
+    )
     try:
-        warm = make_toolbox(make_condition("C", "cartpole"), GenomeShape(10, 10))
+        warm = make_toolbox(make_condition("C", args.task), grid)
         executor.map(  # start the pool and warm each worker's numba cache
             partial(individual_fitness, task),
             [warm.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
@@ -104,7 +121,7 @@ def main() -> None:
             histories, seconds = run_campaign(
                 seeds, ties, args.generations, executor, task, args.out
             )
-            report(ties, histories, seconds, args.workers)
+            report(args.task, ties, histories, seconds, args.workers)
     finally:
         executor.close()
 

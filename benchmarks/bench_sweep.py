@@ -7,8 +7,10 @@
    the published CartPole networks (../shared/golden, competent strata) and freshly
    sampled weak pool networks, and on the golden Acrobot networks.
 2. Projects the paper's programme (pool of 50,000 x 75 points, extended, non-stationary,
-   OFF->ON, dose-response, Acrobot, random-RNN control) with the published stratum counts,
-   next to the published 7,700 core-hours (target: under 100 core-hours).
+   OFF->ON, dose-response, Acrobot, random-RNN control, and the 180 GA runs: CartPole and
+   Acrobot, conditions A, B, C x 30, each projected from its first ``--ga-generations``)
+   with the published stratum counts, next to the published 7,700 core-hours, which
+   include the GA runs (target: under 100 core-hours).
 3. Runs a real ``morphoplast sweep`` over pool samples of two sizes with two workers and
    prints the peak memory of each, which must not grow with the pool (rows stream to
    Parquet in parts; target under 2 GiB for the 50,000-network primary sweep).
@@ -24,10 +26,15 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from morphoplast.development import grow_network, random_genome
+from morphoplast.evo.algorithm import GASettings, run_ga
+from morphoplast.evo.conditions import make_condition
+from morphoplast.evo.fitness import FitnessTask, individual_fitness
+from morphoplast.evo.toolbox import GenomeShape, make_toolbox
 from morphoplast.runs.cli import compose
 from morphoplast.runs.pool import PoolSpec, genome_chunk
 from morphoplast.runs.sweep import SweepSpec, network_rows, sweep_spec
@@ -57,6 +64,10 @@ CARTPOLE_STRATA = {
 ACROBOT_NONWEAK = 513
 CONTROL_NETWORKS = 11_810
 PUBLISHED_CORE_HOURS = 7_700
+# the GA campaigns (paper section 5): per task conditions A, B, C x 30 runs of 201
+# generations (the initial population and 200 bred ones), on the task's grid
+GA_RUNS, GA_GENERATIONS = 30, 201
+GA_GRIDS = {"cartpole": (10, 10), "acrobot": (20, 20)}
 
 
 def pool_rows_of(records: list[dict]) -> list[dict]:
@@ -85,12 +96,33 @@ def seconds_per_point(spec: SweepSpec, rows) -> float:
     return (time.perf_counter() - t0) / points
 
 
+def ga_seconds_per_run(task: str, condition: str, generations: int) -> float:
+    """CPU seconds of one full GA run, projected from its first ``generations`` generations
+    (seed 1000, one process, the campaign's own fitness function, development included).
+    Later generations hold more competent networks: longer CartPole episodes, shorter
+    Acrobot ones, so the projection is a rough one (``bench_campaign.py`` times whole
+    runs)."""
+    toolbox = make_toolbox(make_condition(condition, task), GenomeShape(*GA_GRIDS[task]))
+    fitness = partial(individual_fitness, FitnessTask(task))
+    settings = GASettings(population=50, generations=generations - 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.process_time()
+        run_ga(toolbox, settings, 1000, lambda inds: [fitness(i) for i in inds],
+               Path(tmp) / "run.json")  # fmt: skip
+        seconds = time.process_time() - t0
+    return seconds * GA_GENERATIONS / generations
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-stratum", type=int, default=8)
     parser.add_argument("--weak", type=int, default=60)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--memory-networks", type=int, nargs=2, default=(200, 800))
+    parser.add_argument(
+        "--ga-generations", type=int, default=20,
+        help="generations of each GA condition timed to project its 201-generation runs",
+    )  # fmt: skip
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     cartpole = [r for r in load_golden("cartpole_networks") if r["stratum"] != "weak"]
@@ -156,6 +188,15 @@ def main() -> None:
         grow_network(random_genome(5_000_000 + i, 20, 20), 6, 3)
     acro_seed_cost = (time.perf_counter() - t0) / 40
 
+    ga_cost = {
+        (task, c): ga_seconds_per_run(task, c, args.ga_generations)
+        for task in GA_GRIDS
+        for c in "ABC"
+    }
+    print(f"\nGA runs, projected from their first {args.ga_generations} generations:")
+    for (task, c), seconds in ga_cost.items():
+        print(f"  {task:<9} condition {c}: {seconds:7.0f} s per run of 201 generations")
+
     # 2. the programme
     nonweak = {s: n for s, n in CARTPOLE_STRATA.items() if s != "weak"}
     n_nonweak = sum(nonweak.values())
@@ -185,6 +226,10 @@ def main() -> None:
         * CONTROL_NETWORKS
         * cost["primary", "low_mid"],
     }
+    for task in GA_GRIDS:
+        programme[f"GA {task}: A, B, C x {GA_RUNS} runs x {GA_GENERATIONS} generations"] = (
+            GA_RUNS * sum(ga_cost[task, c] for c in "ABC")
+        )
     total = sum(programme.values())
     print("\nprojected programme on this machine (core-hours):")
     for name, seconds in programme.items():

@@ -488,10 +488,32 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         else:
             lanes_add(Y, d, Y, yo + ops[k + 1], Y, yo + ops[k + 2])
         k += 4
-    for _ in range(meta[_M_ROWS_COMPUTED]):  # the computed rows, listed after the tail
-        o = yo + ops[k]
+    if meta[_M_ROWS_COMPUTED] < meta[_M_N]:  # some rows only: their list follows the tail
+        _tanh_listed_rows(ops, k, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
+        return
+    for r in range(meta[_M_N]):
+        o = yo + r * LANES
         mask = lanes_tanh(Y, o)
-        FY[fo + (ops[k] >> _LANE_SHIFT)] = (mask >> 16) & 7
+        FY[fo + r] = (mask >> 16) & 7
         if mask & SUSPECTS:
             _finish_lanes(Y, o, mask & SUSPECTS)
-        k += 1
+
+
+@njit(**_JIT)  # not inlined: a second inlined tanh loop slows the first one's kernels
+def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
+    """``lanes_iteration``'s tanh of the rows ops[k : k + count] (offsets)."""
+    for i in range(count):
+        o = yo + ops[k + i]
+        mask = lanes_tanh(Y, o)
+        FY[fo + (ops[k + i] >> _LANE_SHIFT)] = (mask >> 16) & 7
+        if mask & SUSPECTS:
+            _finish_lanes(Y, o, mask & SUSPECTS)
+
+
+@njit(inline="always", **_JIT)
+def _tanh_row(Y, o, FY, f):
+    """Y's row at o = its tanh; FY[f] = the row's magnitude flags."""
+    mask = lanes_tanh(Y, o)
+    FY[f] = (mask >> 16) & 7
+    if mask & SUSPECTS:
+        _finish_lanes(Y, o, mask & SUSPECTS)
