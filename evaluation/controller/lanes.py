@@ -83,20 +83,23 @@ _M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range
 _M_FMA_FIRST, _M_MULADD_FIRST, _M_FUSED = 9, 10, 11
 _M_FUSED_LEVEL, _M_ADD_LEVEL = 12, 15  # per tree level: 3 counts each
 _M_ROWS_COMPUTED = 18  # how many rows get a sum and tanh (listed after the instructions)
+_M_ROWS_AT = 19  # where the rows program starts in ops (-1: none, see ``_rows_program``)
 _TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
 
 
 class LaneProgram(NamedTuple):
     """A network's product in lockstep form (see the notes above ``OP_FMA``).
 
-    meta: int64[19]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
+    meta: int64[20]: N, E, rows of the accumulator buffer, ZERO row, TMP row,
         counts of edge-FMA, edge-MULADD, ADD and tail instructions, of the
         edge FMAs and MULADDs that start a chain (listed first in their sections),
-        of FUSED instructions, of FUSED and of ADD instructions per tree level, and
-        of the rows computed.
-    ops: int32[4 * total + computed rows]: the instructions, section after section
-        (tail instructions carry their opcode in the last word's high bits, see
-        ``lanes_iteration``), then the computed rows, ascending, as offsets.
+        of FUSED instructions, of FUSED and of ADD instructions per tree level,
+        of the rows computed, and where the rows program starts (-1: none).
+    ops: int32[4 * total + computed rows + ...]: the instructions, section after
+        section (tail instructions carry their opcode in the last word's high bits,
+        see ``lanes_iteration``), then the computed rows, ascending, as offsets;
+        then, for a sequential plan on a CPU where subnormal products are fast, the
+        rows program (``_rows_program``), which ``lanes_iteration`` runs instead.
     edges: int32[2 * E]: (post, pre) of plan edge k, premultiplied by LANES
         (for the plasticity trace ``H[k] += Y[post] * X[pre]``).
     """
@@ -235,10 +238,92 @@ def prepare_lanes(plan: MatvecPlan, rows: np.ndarray | None = None) -> LaneProgr
     n_fused, n_adds = [len(m) for m in fused_by_level], [len(m) for m in adds_by_level]
     counts = [len(sections[0]), len(sections[1]), sum(n_adds), len(tail), *firsts, sum(n_fused)]
     counts += [*n_fused, *n_adds, int(np.count_nonzero(computed))]
-    meta = np.array([n, e, n_rows, zero, tmp, *counts], dtype=np.int64)
     ops = np.concatenate([ops.ravel(), np.flatnonzero(computed) * LANES]).astype(np.int32)
+    rows_at = -1
+    if mode == MODE_SEQUENTIAL and not SLOW_SUBNORMALS:
+        rows_at = ops.size
+        ops = np.concatenate([ops, _rows_program(row, pre, computed)])
+    meta = np.array([n, e, n_rows, zero, tmp, *counts, rows_at], dtype=np.int64)
     edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
     return LaneProgram(meta, ops, edges.astype(np.int32).ravel())
+
+
+def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.ndarray:
+    """A sequential plan's sums row by row (``lanes_row_sum``): for each computed row r,
+    the words (r, first edge of r, its edge count L) and the L edges' pre, as offsets.
+    The plan lists the edges row by row, each row's in its summation order (ascending
+    pre), so row r's weights are the L consecutive rows from its first edge on. The rows
+    are independent and listed by edge count, so that the jump on the count is predicted."""
+    if np.any(np.diff(row) < 0):
+        raise AssertionError("a sequential plan lists its edges row by row")
+    counts = np.bincount(row, minlength=computed.size)
+    first = np.cumsum(counts) - counts
+    order = np.flatnonzero(computed)
+    order = order[np.argsort(counts[order], kind="stable")]
+    sizes = 3 + counts[order]
+    at = np.cumsum(sizes) - sizes  # each row's header
+    words = np.empty(int(sizes.sum()), np.int64)
+    words[at], words[at + 1], words[at + 2] = order * LANES, first[order] * LANES, counts[order]
+    per_row = counts[order]
+    within = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
+    edges = np.repeat(first[order], per_row) + within
+    words[np.repeat(at + 3, per_row) + within] = pre[edges] * LANES
+    return words.astype(np.int32)
+
+
+_UNROLLED = 8  # rows of up to this many edges run straight-line code (no loop branch)
+
+
+@intrinsic
+def lanes_row_sum(typingctx, y, yo, w, wo, x, xo, ops, k, n):
+    """y[yo] = (((+0 + round(w[wo] x[xo + ops[k]])) + round(w[wo + LANES] x[xo + ops[k+1]]))
+    + ...) over n edges, per lane: the MULADD chain of one sequential row, its sum kept in
+    registers. A switch on n jumps to straight-line code for n up to ``_UNROLLED`` (rows
+    listed by count make the jump predictable), a loop beyond."""
+    _check_lane_arrays(y, w, x)
+    if not (isinstance(ops, types.Array) and ops.ndim == 1 and ops.dtype == types.int32):
+        raise TypingError(f"lanes_row_sum: ops must be a 1-D int32 array, got {ops}")
+    i = types.intp
+    sig = types.void(y, i, w, i, x, i, ops, i, i)
+
+    def codegen(context, builder, signature, args):
+        b, i64 = builder, ir.IntType(64)
+        y_, yo_, w_, wo_, x_, xo_, ops_, k_, n_ = args
+        ty_y, ty_w, ty_x, ty_ops = (signature.args[m] for m in (0, 2, 4, 6))
+        words = context.make_array(ty_ops)(context, b, value=ops_).data
+
+        def add_edge(j, total):  # total + round(w[wo + j LANES] * x[xo + ops[k + j]])
+            pre = b.sext(b.load(b.gep(words, [b.add(k_, j)])), i64)
+            xv = b.load(_lane_ptr(context, b, ty_x, x_, b.add(xo_, pre)), align=4)
+            at = b.add(wo_, b.mul(j, ir.Constant(i64, LANES)))
+            wv = b.load(_lane_ptr(context, b, ty_w, w_, at), align=4)
+            return b.fadd(total, b.fmul(wv, xv))
+
+        def store(total):
+            b.store(total, _lane_ptr(context, b, ty_y, y_, yo_), align=4)
+
+        done = b.append_basic_block("row_done")
+        looped = b.append_basic_block("row_loop")
+        switch = b.switch(n_, looped)
+        for count in range(_UNROLLED + 1):
+            case = b.append_basic_block(f"row_{count}")
+            switch.add_case(ir.Constant(n_.type, count), case)
+            b.position_at_end(case)
+            total = _vf(0.0)  # the row's sum starts at +0, as the one-vector kernel's
+            for j in range(count):
+                total = add_edge(ir.Constant(i64, j), total)
+            store(total)
+            b.branch(done)
+        b.position_at_end(looped)
+        total = cgutils.alloca_once_value(b, _vf(0.0))
+        with cgutils.for_range(b, n_) as loop:
+            b.store(add_edge(loop.index, b.load(total)), total)
+        store(b.load(total))
+        b.branch(done)
+        b.position_at_end(done)
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 def _lanes_codegen(emit, n_operands):
@@ -446,6 +531,9 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     Y must not be X. FX[fo + r]: magnitude flags of X's row r (``lanes_row_flags``);
     FY[fo + r] receives those of the new state.
     """
+    if not SLOW_SUBNORMALS and meta[_M_ROWS_AT] >= 0:
+        _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo)
+        return
     k = 0
     for _ in range(meta[_M_FMA_FIRST]):  # c = ZERO: the accumulator is +0
         lanes_fma_first(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2])
@@ -490,6 +578,28 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         k += 4
     if meta[_M_ROWS_COMPUTED] < meta[_M_N]:  # some rows only: their list follows the tail
         _tanh_listed_rows(ops, k, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
+        return
+    for r in range(meta[_M_N]):
+        o = yo + r * LANES
+        mask = lanes_tanh(Y, o)
+        FY[fo + r] = (mask >> 16) & 7
+        if mask & SUSPECTS:
+            _finish_lanes(Y, o, mask & SUSPECTS)
+
+
+@njit(**_JIT)  # not inlined, like _tanh_listed_rows
+def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo):
+    """``lanes_iteration`` by the rows program: each computed row's sum in registers
+    (``lanes_row_sum``), then their tanh (the same bits as the instruction sections:
+    each row's chain in the same order, from the same +0)."""
+    k = meta[_M_ROWS_AT]
+    for _ in range(meta[_M_ROWS_COMPUTED]):
+        row, first, count = ops[k], ops[k + 1], ops[k + 2]
+        lanes_row_sum(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count)
+        k += 3 + count
+    if meta[_M_ROWS_COMPUTED] < meta[_M_N]:
+        listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]
+        _tanh_listed_rows(ops, listed, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
         return
     for r in range(meta[_M_N]):
         o = yo + r * LANES
