@@ -28,11 +28,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from evaluator_profile import breakdown, print_breakdown  # noqa: E402
 from golden import load_golden  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
+from morphoplast.evaluation.controller import rows_reaching  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
 from morphoplast.runs.cli import compose  # noqa: E402
 from morphoplast.runs.sweep import sweep_spec  # noqa: E402
@@ -59,12 +62,13 @@ def competent_networks(task: str, count: int) -> list[Network]:
     return [Network.from_record(r, *DIMS[task]) for r in records[::step][:count]]
 
 
-def run(nets, episodes, points, backend):
+def run(nets, episodes, points, backend, weight_changes=True):
     """(seconds per network, total environment steps, edge MACs, dense MACs)."""
     start = time.perf_counter()
     steps = edge_macs = dense_macs = 0.0
     for net in nets:
-        n_steps = float(evaluate(net, episodes, points, backend).lengths.sum())
+        ev = evaluate(net, episodes, points, backend, weight_changes)
+        n_steps = float(ev.lengths.sum())
         steps += n_steps
         edge_macs += n_steps * net.thinking_steps * net.pre.size
         dense_macs += n_steps * net.thinking_steps * net.n_neurons**2
@@ -107,6 +111,12 @@ def main() -> None:
             speedup = per_second * PUBLISHED_SECONDS_PER_EVALUATION
             print(f"  published code: {1 / PUBLISHED_SECONDS_PER_EVALUATION:.2f} evaluations/s"
                   f" per core -> {speedup:.0f}x (target 50x)")  # fmt: skip
+        fitness_seconds = run(nets, episodes, grid, "compiled", weight_changes=False)[0]
+        kept = np.mean([rows_reaching(n.n_neurons, n.post, n.pre, n.outputs)[n.post].mean()
+                        for n in nets])  # fmt: skip
+        print(f"  rewards only (GA fitness; the {kept:.0%} of the edges that reach an output): "
+              f"{len(grid) / fitness_seconds:.1f} evaluations/s per core, "
+              f"{seconds / fitness_seconds:.1f}x the full evaluation")  # fmt: skip
         elapsed = seconds * len(nets)
         print(f"  multiply-adds: {edge_macs / elapsed / 1e9:.2f} G/s on edges, "
               f"{dense_macs / elapsed / 1e9:.2f} G/s dense-equivalent "

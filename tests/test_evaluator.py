@@ -186,6 +186,12 @@ def test_rewards_only_evaluation_has_the_same_episodes():
             assert np.isnan(fast.dw1_sum).all() and np.isnan(fast.dw2_sum).all()
             assert np.isfinite(full.dw1_sum).all() and (full.dw1_sum[1:] > 0).any()
     assert pruned >= 6  # the cases do leave parts out
+    # a rule with named parameters runs the whole network, and leaves |dw| out too
+    net, task, _ = _rewards_only_cases()[0]
+    episodes = Episodes(task, seeds=range(42, 46), rule="abcd")
+    full = evaluate(net, episodes, points)
+    fast = evaluate(net, episodes, points, weight_changes=False)
+    assert np.array_equal(fast.rewards, full.rewards) and np.isnan(fast.dw2_sum).all()
 
 
 # -- compiled rollout == plain NumPy controller on real gymnasium ------------------------
