@@ -8,7 +8,7 @@
    sampled weak pool networks, and on the golden Acrobot networks.
 2. Projects the paper's programme (pool of 50,000 x 75 points, extended, non-stationary,
    OFF->ON, dose-response, Acrobot, random-RNN control, and the 180 GA runs: CartPole and
-   Acrobot, conditions A, B, C x 30, each projected from its first ``--ga-generations``)
+   Acrobot, conditions A, B, C x 30, from one whole run of each, or ``--ga-generations``)
    with the published stratum counts, next to the published 7,700 core-hours, which
    include the GA runs (target: under 100 core-hours).
 3. Runs a real ``morphoplast sweep`` over pool samples of two sizes with two workers and
@@ -97,11 +97,11 @@ def seconds_per_point(spec: SweepSpec, rows) -> float:
 
 
 def ga_seconds_per_run(task: str, condition: str, generations: int) -> float:
-    """CPU seconds of one full GA run, projected from its first ``generations`` generations
-    (seed 1000, one process, the campaign's own fitness function, development included).
-    Later generations hold more competent networks: longer CartPole episodes, shorter
-    Acrobot ones, so the projection is a rough one (``bench_campaign.py`` times whole
-    runs)."""
+    """CPU seconds of one full GA run (seed 1000, one process, the campaign's own fitness
+    function and cache, development included): measured when ``generations`` is 201, else
+    projected from its first ``generations`` generations, a rough figure (later
+    generations hold more competent networks: longer CartPole episodes, shorter Acrobot
+    ones; 20 generations overstated an Acrobot run by about 2x)."""
     toolbox = make_toolbox(make_condition(condition, task), GenomeShape(*GA_GRIDS[task]))
     fitness = partial(individual_fitness, FitnessTask(task))
     settings = GASettings(population=50, generations=generations - 1)
@@ -120,8 +120,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--memory-networks", type=int, nargs=2, default=(200, 800))
     parser.add_argument(
-        "--ga-generations", type=int, default=20,
-        help="generations of each GA condition timed to project its 201-generation runs",
+        "--ga-generations", type=int, default=GA_GENERATIONS,
+        help="generations of each GA condition timed (201: whole runs; fewer: projected)",
     )  # fmt: skip
     args = parser.parse_args()
     rng = np.random.default_rng(0)
@@ -193,7 +193,12 @@ def main() -> None:
         for task in GA_GRIDS
         for c in "ABC"
     }
-    print(f"\nGA runs, projected from their first {args.ga_generations} generations:")
+    timed = (
+        "whole runs"
+        if args.ga_generations >= GA_GENERATIONS
+        else (f"projected from their first {args.ga_generations} generations")
+    )
+    print(f"\nGA runs (seed 1000, one core), {timed}:")
     for (task, c), seconds in ga_cost.items():
         print(f"  {task:<9} condition {c}: {seconds:7.0f} s per run of 201 generations")
 

@@ -1,7 +1,7 @@
 """Run every benchmark in turn: ``python benchmarks/run_all.py [--quick]``.
 
---quick shortens the campaign benchmark to 20 generations, the sweep samples and the
-development samples.
+--quick shortens the campaign benchmark to 20 generations, the sweep samples (and its GA
+runs to 10 generations) and the development samples.
 """
 
 import subprocess
@@ -12,7 +12,17 @@ HERE = Path(__file__).resolve().parent
 QUICK = {
     "bench_development.py": ["--genomes", "100", "--command-genomes", "200"],
     "bench_campaign.py": ["--runs", "1", "--generations", "20", "--ties", "reference"],
-    "bench_sweep.py": ["--per-stratum", "3", "--weak", "20", "--memory-networks", "60", "240"],
+    "bench_sweep.py": [
+        "--per-stratum",
+        "3",
+        "--weak",
+        "20",
+        "--memory-networks",
+        "60",
+        "240",
+        "--ga-generations",
+        "10",
+    ],  # fmt: skip
 }
 
 

@@ -609,7 +609,7 @@ def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo):
             _finish_lanes(Y, o, mask & SUSPECTS)
 
 
-@njit(**_JIT)  # not inlined: a second inlined tanh loop slows the first one's kernels
+@njit(**_JIT)  # not inlined: two inlined tanh loops in one kernel slowed it by up to 35%
 def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
     """``lanes_iteration``'s tanh of the rows ops[k : k + count] (offsets)."""
     for i in range(count):
@@ -618,12 +618,3 @@ def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
         FY[fo + (ops[k + i] >> _LANE_SHIFT)] = (mask >> 16) & 7
         if mask & SUSPECTS:
             _finish_lanes(Y, o, mask & SUSPECTS)
-
-
-@njit(inline="always", **_JIT)
-def _tanh_row(Y, o, FY, f):
-    """Y's row at o = its tanh; FY[f] = the row's magnitude flags."""
-    mask = lanes_tanh(Y, o)
-    FY[f] = (mask >> 16) & 7
-    if mask & SUSPECTS:
-        _finish_lanes(Y, o, mask & SUSPECTS)
