@@ -579,12 +579,7 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     if meta[_M_ROWS_COMPUTED] < meta[_M_N]:  # some rows only: their list follows the tail
         _tanh_listed_rows(ops, k, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
         return
-    for r in range(meta[_M_N]):
-        o = yo + r * LANES
-        mask = lanes_tanh(Y, o)
-        FY[fo + r] = (mask >> 16) & 7
-        if mask & SUSPECTS:
-            _finish_lanes(Y, o, mask & SUSPECTS)
+    _tanh_every_row(meta, Y, yo, FY, fo)
 
 
 @njit(**_JIT)  # not inlined, like _tanh_listed_rows
@@ -601,6 +596,12 @@ def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo):
         listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]
         _tanh_listed_rows(ops, listed, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
         return
+    _tanh_every_row(meta, Y, yo, FY, fo)
+
+
+@njit(inline="always", **_JIT)  # each kernel keeps one inlined tanh loop, see below
+def _tanh_every_row(meta, Y, yo, FY, fo):
+    """The tanh of the N rows of Y at yo, in place, and their magnitude flags in FY[fo:]."""
     for r in range(meta[_M_N]):
         o = yo + r * LANES
         mask = lanes_tanh(Y, o)
