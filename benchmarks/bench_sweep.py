@@ -64,7 +64,7 @@ CARTPOLE_STRATA = {
 ACROBOT_NONWEAK = 513
 CONTROL_NETWORKS = 11_810
 PUBLISHED_CORE_HOURS = 7_700
-# the GA campaigns (paper section 5): per task conditions A, B, C x 30 runs of 201
+# the GA campaigns (spec section 7): per task conditions A, B, C x 30 runs of 201
 # generations (the initial population and 200 bred ones), on the task's grid
 GA_RUNS, GA_GENERATIONS = 30, 201
 GA_GRIDS = {"cartpole": (10, 10), "acrobot": (20, 20)}
@@ -196,7 +196,7 @@ def main() -> None:
     timed = (
         "whole runs"
         if args.ga_generations >= GA_GENERATIONS
-        else (f"projected from their first {args.ga_generations} generations")
+        else f"projected from their first {args.ga_generations} generations"
     )
     print(f"\nGA runs (seed 1000, one core), {timed}:")
     for (task, c), seconds in ga_cost.items():
