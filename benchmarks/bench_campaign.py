@@ -5,12 +5,13 @@
                                         [--workers 2]
 
 For each tie order, runs condition C (CartPole 10x10 or Acrobot 20x20) for seeds 1000..
-(50 individuals x 201 generations) through the real campaign code path (toolbox, cache,
-executor, checkpoints; no MLflow) with a local process pool, and prints the wall time
-and the paper's eta-sign statistics: how many final best etas are negative (binomial
-sign test), their median, and in how many runs the best eta's sign changed after the
-top fitness was first reached. The published 30 CartPole runs give 21/30 negative
-(p = 0.043), median -0.117, 11 sign changes; each took 6-7 hours with 8 workers.
+(50 individuals x 201 generations), configured as ``morphoplast campaign`` configures
+it, through the real campaign code path (toolbox, cache, executor, checkpoints; no
+MLflow) with a local process pool, and prints the wall time and the paper's eta-sign
+statistics: how many final best etas are negative (binomial sign test), their median,
+and in how many runs the best eta's sign changed after the top fitness was first
+reached. The published 30 CartPole runs give 21/30 negative (p = 0.043), median -0.117,
+11 sign changes; each took 6-7 hours with 8 workers.
 ``--runs 1`` times a single run.
 
 Each run checkpoints under ``--out`` (default ``outputs/bench_campaign/<task>/<ties>/
@@ -28,34 +29,42 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-from morphoplast.evo.algorithm import GASettings, run_ga
-from morphoplast.evo.conditions import make_condition
+from morphoplast.evo.algorithm import run_ga
 from morphoplast.evo.executors import make_executor
-from morphoplast.evo.fitness import FitnessTask, individual_fitness
-from morphoplast.evo.toolbox import GenomeShape, make_toolbox
+from morphoplast.evo.fitness import individual_fitness
+from morphoplast.evo.toolbox import make_toolbox
+from morphoplast.runs.campaign import RunSpec, campaign_specs
+from morphoplast.runs.cli import compose
 from morphoplast.runs.compare import sign_changed_after_top, sign_flipped_after_top, sign_test
 
 PUBLISHED_SECONDS = 6.5 * 3600  # one run, 8 workers
 
 
-GRIDS = {"cartpole": GenomeShape(10, 10), "acrobot": GenomeShape(20, 20)}  # spec section 7
+TASKS = ("cartpole", "acrobot")  # campaign presets: CartPole 10x10, static Acrobot 20x20
 
 
-def run_campaign(seeds, ties: str, generations: int, executor, task, out: Path):
+def condition_c(task: str, ties: str = "reference", generations: int = 200) -> RunSpec:
+    """Condition C of ``morphoplast campaign campaign=<task>``, as that command builds it."""
+    overrides = [f"campaign={task}", "conditions=[C]", "seeds=[1000]"]
+    overrides += [f"ga.generations={generations}", f"ga.ties={ties}"]
+    (spec,) = campaign_specs(compose("campaign", overrides))
+    return spec
+
+
+def run_campaign(seeds, spec: RunSpec, executor, out: Path):
     """The histories of every run and their total wall time (evaluation seconds)."""
-    toolbox = make_toolbox(make_condition("C", task.task), GRIDS[task.task])
-    settings = GASettings(population=50, generations=generations, ties=ties)
-    evaluate_many = partial(executor.map, partial(individual_fitness, task))
-    out = out / task.task / ties
+    toolbox = make_toolbox(spec.condition, spec.shape, spec.operators)
+    evaluate_many = partial(executor.map, partial(individual_fitness, spec.task))
+    out = out / spec.task.task / spec.ga.ties
     out.mkdir(parents=True, exist_ok=True)
     histories = []
     for seed in seeds:
         t0 = time.perf_counter()
-        result = run_ga(toolbox, settings, seed, evaluate_many, out / f"{seed}.json")
+        result = run_ga(toolbox, spec.ga, seed, evaluate_many, out / f"{seed}.json")
         histories.append(result.history)
         seconds = sum(g["eval_seconds"] for g in result.history)
         print(
-            f"  {ties} seed {seed}: {seconds:.0f} s, final best eta "
+            f"  {spec.ga.ties} seed {seed}: {seconds:.0f} s, final best eta "
             f"{result.history[-1]['best_eta']:+.4f} ({time.perf_counter() - t0:.0f} s now)",
             flush=True,
         )
@@ -95,32 +104,30 @@ def report(task: str, ties: str, histories: list, seconds: float, workers: int) 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", choices=sorted(GRIDS), default="cartpole")
+    parser.add_argument("--task", choices=TASKS, default="cartpole")
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--ties", default="reference,stable")
     parser.add_argument("--generations", type=int, default=200)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_campaign"))
     args = parser.parse_args()
-    task = FitnessTask(args.task)
     seeds = range(1000, 1000 + args.runs)
     executor = make_executor("processes", workers=args.workers)
-    grid = GRIDS[args.task]
+    warm = condition_c(args.task)
     print(f"machine: {os.cpu_count()} cores; {args.workers} worker processes")
     print(
-        f"condition C, {args.task} {grid.size_x}x{grid.size_y}, population 50, "
-        f"seeds {seeds[0]}..{seeds[-1]}"
+        f"condition C, {args.task} {warm.shape.size_x}x{warm.shape.size_y}, population "
+        f"{warm.ga.population}, seeds {seeds[0]}..{seeds[-1]}"
     )
     try:
-        warm = make_toolbox(make_condition("C", args.task), grid)
+        toolbox = make_toolbox(warm.condition, warm.shape, warm.operators)
         executor.map(  # start the pool and warm each worker's numba cache
-            partial(individual_fitness, task),
-            [warm.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
+            partial(individual_fitness, warm.task),
+            [toolbox.individual(np.random.default_rng(0)).to_dict() for _ in range(args.workers)],
         )
         for ties in args.ties.split(","):
-            histories, seconds = run_campaign(
-                seeds, ties, args.generations, executor, task, args.out
-            )
+            spec = condition_c(args.task, ties, args.generations)
+            histories, seconds = run_campaign(seeds, spec, executor, args.out)
             report(args.task, ties, histories, seconds, args.workers)
     finally:
         executor.close()

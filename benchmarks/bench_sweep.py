@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 from morphoplast.development import grow_network, random_genome
-from morphoplast.evo.algorithm import GASettings, run_ga
-from morphoplast.evo.conditions import make_condition
-from morphoplast.evo.fitness import FitnessTask, individual_fitness
-from morphoplast.evo.toolbox import GenomeShape, make_toolbox
+from morphoplast.evo.algorithm import run_ga
+from morphoplast.evo.fitness import individual_fitness
+from morphoplast.evo.toolbox import make_toolbox
+from morphoplast.runs.campaign import campaign_specs
 from morphoplast.runs.cli import compose
 from morphoplast.runs.pool import PoolSpec, genome_chunk
 from morphoplast.runs.sweep import SweepSpec, network_rows, sweep_spec
@@ -64,10 +64,10 @@ CARTPOLE_STRATA = {
 ACROBOT_NONWEAK = 513
 CONTROL_NETWORKS = 11_810
 PUBLISHED_CORE_HOURS = 7_700
-# the GA campaigns (spec section 7): per task conditions A, B, C x 30 runs of 201
-# generations (the initial population and 200 bred ones), on the task's grid
+# the GA campaigns (spec section 7): per task (campaign preset) conditions A, B, C x 30
+# runs of 201 generations (the initial population and 200 bred ones)
 GA_RUNS, GA_GENERATIONS = 30, 201
-GA_GRIDS = {"cartpole": (10, 10), "acrobot": (20, 20)}
+GA_TASKS = ("cartpole", "acrobot")
 
 
 def pool_rows_of(records: list[dict]) -> list[dict]:
@@ -97,17 +97,19 @@ def seconds_per_point(spec: SweepSpec, rows) -> float:
 
 
 def ga_seconds_per_run(task: str, condition: str, generations: int) -> float:
-    """CPU seconds of one full GA run (seed 1000, one process, the campaign's own fitness
-    function and cache, development included): measured when ``generations`` is 201, else
+    """CPU seconds of one full GA run of ``morphoplast campaign campaign=<task>`` (seed
+    1000, one process, the campaign's own settings, fitness function and cache, development
+    included): measured when ``generations`` is 201, else
     projected from its first ``generations`` generations, a rough figure (later
     generations hold more competent networks: longer CartPole episodes, shorter Acrobot
     ones; 20 generations overstated an Acrobot run by about 2x)."""
-    toolbox = make_toolbox(make_condition(condition, task), GenomeShape(*GA_GRIDS[task]))
-    fitness = partial(individual_fitness, FitnessTask(task))
-    settings = GASettings(population=50, generations=generations - 1)
+    overrides = [f"campaign={task}", f"conditions=[{condition}]", "seeds=[1000]"]
+    (spec,) = campaign_specs(compose("campaign", [*overrides, f"ga.generations={generations - 1}"]))
+    toolbox = make_toolbox(spec.condition, spec.shape, spec.operators)
+    fitness = partial(individual_fitness, spec.task)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.process_time()
-        run_ga(toolbox, settings, 1000, lambda inds: [fitness(i) for i in inds],
+        run_ga(toolbox, spec.ga, spec.seed, lambda inds: [fitness(i) for i in inds],
                Path(tmp) / "run.json")  # fmt: skip
         seconds = time.process_time() - t0
     return seconds * GA_GENERATIONS / generations
@@ -190,7 +192,7 @@ def main() -> None:
 
     ga_cost = {
         (task, c): ga_seconds_per_run(task, c, args.ga_generations)
-        for task in GA_GRIDS
+        for task in GA_TASKS
         for c in "ABC"
     }
     timed = (
@@ -231,7 +233,7 @@ def main() -> None:
         * CONTROL_NETWORKS
         * cost["primary", "low_mid"],
     }
-    for task in GA_GRIDS:
+    for task in GA_TASKS:
         programme[f"GA {task}: A, B, C x {GA_RUNS} runs x {GA_GENERATIONS} generations"] = (
             GA_RUNS * sum(ga_cost[task, c] for c in "ABC")
         )
