@@ -260,11 +260,11 @@ def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.
     first = np.cumsum(counts) - counts
     order = np.flatnonzero(computed)
     order = order[np.argsort(counts[order], kind="stable")]
-    sizes = 3 + counts[order]
+    per_row = counts[order]
+    sizes = 3 + per_row
     at = np.cumsum(sizes) - sizes  # each row's header
     words = np.empty(int(sizes.sum()), np.int64)
-    words[at], words[at + 1], words[at + 2] = order * LANES, first[order] * LANES, counts[order]
-    per_row = counts[order]
+    words[at], words[at + 1], words[at + 2] = order * LANES, first[order] * LANES, per_row
     within = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
     edges = np.repeat(first[order], per_row) + within
     words[np.repeat(at + 3, per_row) + within] = pre[edges] * LANES
@@ -529,7 +529,8 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     the block at offsets wo, xo, yo (rows of LANES floats; W has E + 1 rows,
     the last all zero; X and Y have ``meta[_M_ROWS]`` rows, row ZERO zero).
     Y must not be X. FX[fo + r]: magnitude flags of X's row r (``lanes_row_flags``);
-    FY[fo + r] receives those of the new state.
+    FY[fo + r] receives those of the new state. A program given ``rows`` writes those rows
+    of Y only; a sequential plan's runs its rows program where products are plain.
     """
     if not SLOW_SUBNORMALS and meta[_M_ROWS_AT] >= 0:
         _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo)
@@ -576,10 +577,7 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
         else:
             lanes_add(Y, d, Y, yo + ops[k + 1], Y, yo + ops[k + 2])
         k += 4
-    if meta[_M_ROWS_COMPUTED] < meta[_M_N]:  # some rows only: their list follows the tail
-        _tanh_listed_rows(ops, k, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
-        return
-    _tanh_every_row(meta, Y, yo, FY, fo)
+    _tanh_computed_rows(ops, k, meta, Y, yo, FY, fo)  # the computed rows' list follows the tail
 
 
 @njit(**_JIT)  # not inlined, like _tanh_listed_rows
@@ -592,16 +590,17 @@ def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo):
         row, first, count = ops[k], ops[k + 1], ops[k + 2]
         lanes_row_sum(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count)
         k += 3 + count
-    if meta[_M_ROWS_COMPUTED] < meta[_M_N]:
-        listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]
-        _tanh_listed_rows(ops, listed, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
-        return
-    _tanh_every_row(meta, Y, yo, FY, fo)
+    listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]  # the list precedes the rows program
+    _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo)
 
 
 @njit(inline="always", **_JIT)  # each kernel keeps one inlined tanh loop, see below
-def _tanh_every_row(meta, Y, yo, FY, fo):
-    """The tanh of the N rows of Y at yo, in place, and their magnitude flags in FY[fo:]."""
+def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
+    """The tanh of the program's computed rows of Y at yo, in place, and their magnitude
+    flags in FY[fo:]: every row, or (a restricted program) the rows listed at ops[listed:]."""
+    if meta[_M_ROWS_COMPUTED] < meta[_M_N]:
+        _tanh_listed_rows(ops, listed, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
+        return
     for r in range(meta[_M_N]):
         o = yo + r * LANES
         mask = lanes_tanh(Y, o)
