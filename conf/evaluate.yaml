@@ -12,6 +12,8 @@ decay: [0.0]
 variant: none
 switch_step: null   # null: the variant's default (CartPole 200, Acrobot 50)
 protocol: always
+weight_changes: true     # false: rewards and lengths only, the |dw| fields null; the kernels
+                         # then run only the neurons that reach an output (GA fitness does)
 rule: hebbian_decay      # hebbian_decay | abcd | oja | morphogen_signed | modulated
 params:                  # the rule's named parameters, each a list (grid axis); null: default
   A: null                # abcd: p <- (1-lambda) p + eta (A h + B a + C b + D T)

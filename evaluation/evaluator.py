@@ -197,8 +197,10 @@ class Evaluation:
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """num / den; 0 where den is 0 (a phase without steps), unless num is NaN (not
+    computed: ``weight_changes=False``)."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, num / np.maximum(den, 1), 0.0)
+        return np.where(den > 0, num / np.maximum(den, 1), num * 0.0)
 
 
 def is_evaluable(net: Network, spec: TaskSpec) -> bool:

@@ -47,6 +47,14 @@ def checked_decays(values: list, where: str = "decay") -> list:
     return values
 
 
+def checked_flag(cfg: DictConfig, name: str) -> bool:
+    """A true/false setting of the command (anything else is a UsageError)."""
+    value = cfg.get(name, True)
+    if not isinstance(value, bool):
+        raise UsageError(f"{name} must be true or false, got {value!r}")
+    return value
+
+
 def rule_params(cfg: DictConfig) -> dict[str, list]:
     """``params.NAME=[...]`` of the command (null entries: the rule's default)."""
     raw = cfg.get("params") or {}
@@ -129,6 +137,7 @@ def evaluate_command(cfg: DictConfig) -> int:
     episodes, points = command_settings(cfg)
     spec = task_spec(cfg.task)
     limits = limits_of(cfg)
+    weight_changes = checked_flag(cfg, "weight_changes")
     try:
         records = read_records(cfg.input)
     except InputError as exc:
@@ -142,7 +151,7 @@ def evaluate_command(cfg: DictConfig) -> int:
                 net = grow(genome, spec, limits)
                 check_network_fits(net, spec)  # too few outputs for the action space
                 line_episodes, line_points = line_settings(record, episodes, points, cfg.protocol)
-                ev = evaluate(net, line_episodes, line_points)
+                ev = evaluate(net, line_episodes, line_points, weight_changes=weight_changes)
             except (GenomeError, ValueError, TypeError) as exc:
                 failures += 1
                 write_jsonl_line(out, error_record(line, exc))

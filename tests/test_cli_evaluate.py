@@ -29,6 +29,29 @@ def test_a_ga_population_file_evaluates_in_one_call(tmp_path):
         assert len(row["rewards"]) == 20
 
 
+def test_rewards_only_rows_have_the_same_episodes_and_no_weight_changes(tmp_path):
+    """weight_changes=false: every reward, length and fitness as with the |dw| sums (the
+    kernels then compute only the neurons that reach an output); the |dw| fields null."""
+    records = [r for r in load_golden("ga_individuals") if r["task"] == "acrobot"][:2]
+    records += [load_golden("acrobot_networks")[-1]]
+    src = tmp_path / "in.jsonl"
+    src.write_text("".join(json.dumps(r) + "\n" for r in records))
+    outs = {}
+    for flag in ("true", "false"):
+        outs[flag] = tmp_path / f"{flag}.jsonl"
+        args = [f"input={src}", f"out={outs[flag]}", "task=acrobot", "eta=[-0.05,0.1]"]
+        assert main(["evaluate", *args, f"weight_changes={flag}"]) == 0
+    full, lean = ([json.loads(x) for x in outs[f].read_text().splitlines()] for f in outs)
+    assert len(full) == len(lean) == 4  # 2 GA lines (their own point) + 2 grid points
+    dw = ("mean_abs_dw", "phase1_mean_abs_dw", "phase2_mean_abs_dw")
+    for a, b in zip(full, lean, strict=True):
+        assert {k: v for k, v in a.items() if k not in dw} == {
+            k: v for k, v in b.items() if k not in dw
+        }
+        assert all(b[k] == [None] * len(b["rewards"]) for k in dw)
+        assert any(v > 0 for v in a["mean_abs_dw"]) or a["eta"] == 0.0
+
+
 def test_grid_product_and_row_fields(tmp_path):
     rec = load_golden("cartpole_networks")[0]
     src = tmp_path / "g.json"
@@ -86,6 +109,7 @@ def test_bad_lines_become_error_lines(tmp_path):
         (["variant=moon"], "unknown variant 'moon'"),
         (["protocol=sometimes"], "unknown protocol"),
         (["eta=[]"], "at least one eta"),
+        (["weight_changes=maybe"], "weight_changes must be true or false, got 'maybe'"),
     ],
 )
 def test_bad_settings_fail_before_work(tmp_path, args, message, capsys):
