@@ -52,7 +52,10 @@ KINDS = {
     "dose": "dose_response",
     "acrobot_static": "acrobot_static",
     "acrobot_ns": "acrobot_nonstationary",
+    "acrobot_extended_static": "acrobot_extended_static",
+    "acrobot_extended_ns": "acrobot_extended_nonstationary",
 }
+ACROBOT_KINDS = ("acrobot_static", "acrobot_ns", "acrobot_extended_static", "acrobot_extended_ns")
 # Published pool composition (paper, section 3.2 / Acrobot section 4.4)
 CARTPOLE_STRATA = {
     "weak": 47_638,
@@ -171,14 +174,15 @@ def main() -> None:
             : max(2, args.per_stratum // 2)
         ]
     )
-    acro_cost = {
-        kind: seconds_per_point(specs[kind], acro) for kind in ("acrobot_static", "acrobot_ns")
-    }
-    print(
-        f"  acrobot ({size('acrobot_static')} points): "
-        f"{1 / acro_cost['acrobot_static']:.1f} evaluations/s/core "
-        f"static, {1 / acro_cost['acrobot_ns']:.1f} non-stationary"
-    )
+    # each Acrobot grid timed on its own: the extended grid's micro-eta points end their
+    # episodes sooner (about 0.4-0.6x the 22-point grid's cost per point)
+    acro_cost = {kind: seconds_per_point(specs[kind], acro) for kind in ACROBOT_KINDS}
+    for grid in ("", "extended_"):
+        print(
+            f"  acrobot {grid.rstrip('_') or 'primary'} ({size(f'acrobot_{grid}static')} "
+            f"points): {1 / acro_cost[f'acrobot_{grid}static']:.1f} evaluations/s/core "
+            f"static, {1 / acro_cost[f'acrobot_{grid}ns']:.1f} non-stationary"
+        )
 
     # pool generation: seconds per sampled seed (develop + validity + baseline if valid)
     t0 = time.perf_counter()
@@ -211,7 +215,6 @@ def main() -> None:
     def mix(kind: str, counts: dict[str, int]) -> float:
         return sum(n * cost[kind, s] for s, n in counts.items())
 
-    acrobot_points = size("acrobot_static") + len(study("acrobot_extended_static").points())
     seeds_needed = 50_000 / 0.27  # about 27% of sampled genomes are valid
     programme = {
         "pool 50,000 (185k genomes sampled)": seeds_needed * pool_seed_cost,
@@ -226,9 +229,9 @@ def main() -> None:
         * mix("off_on", nonweak),
         f"dose-response 2,362 x {size('dose')}": size("dose") * mix("dose", nonweak),
         "Acrobot pool 5,000 genomes": 5_000 * acro_seed_cost,
-        f"Acrobot 513 x {acrobot_points} static + non-stationary": ACROBOT_NONWEAK
-        * acrobot_points
-        * (acro_cost["acrobot_static"] + acro_cost["acrobot_ns"]),
+        f"Acrobot {ACROBOT_NONWEAK} x ({size('acrobot_static')} + "
+        f"{size('acrobot_extended_static')}) static + non-stationary": ACROBOT_NONWEAK
+        * sum(size(kind) * acro_cost[kind] for kind in ACROBOT_KINDS),
         f"random-RNN control 11,810 x {size('primary')}": size("primary")
         * CONTROL_NETWORKS
         * cost["primary", "low_mid"],

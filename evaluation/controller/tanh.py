@@ -19,6 +19,7 @@ from .intrinsics import (
     _VI,
     F32,
     LANES,
+    SLOW_SUBNORMALS,
     _bits_f32,
     _bits_f64,
     _check_lane_arrays,
@@ -315,7 +316,7 @@ def _emit_tanh_mid(b, x0, ax):
 # VERY_TINY: some lane has 0 < |v| < 2^-100, so even a product with a weight of
 # magnitude >= 2^-26 can be; SUBNORMAL: some lane is subnormal. (Bits 16.. of the
 # lanes_tanh / lanes_flags results; ``lanes_row_flags`` (lanes.py) stores them shifted
-# to 1, 2, 4.)
+# to 1, 2, 4.) Computed only where ``SLOW_SUBNORMALS``; elsewhere they are 0.
 TINY = 1 << 16
 VERY_TINY = 1 << 17
 SUBNORMAL = 1 << 18
@@ -325,8 +326,14 @@ SUSPECTS = (1 << LANES) - 1
 
 
 def _magnitude_flags(b, ax):
-    """TINY | VERY_TINY | SUBNORMAL bits (as i64) of a row, from its lanes' |bits| ``ax``."""
+    """TINY | VERY_TINY | SUBNORMAL bits (as i64) of a row, from its lanes' |bits| ``ax``;
+    0 where subnormal products are fast (``SLOW_SUBNORMALS`` False): the flags only pick
+    the subnormal-safe forms (the same bits), which such a CPU never needs, and computing
+    them cost about 15% of a CartPole evaluation there (most rows are all tiny, and the
+    flags were then most of the tanh's work)."""
     i64 = ir.IntType(64)
+    if not SLOW_SUBNORMALS:
+        return ir.Constant(i64, 0)
     nonzero = b.icmp_unsigned("!=", ax, _vi(0))
     out = ir.Constant(i64, 0)
     for bit, bound in ((TINY, 2.0**-63), (VERY_TINY, 2.0**-100), (SUBNORMAL, 2.0**-126)):
