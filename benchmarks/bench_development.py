@@ -1,6 +1,6 @@
 """Development throughput: the engine per core, and ``morphoplast develop`` end to end.
 
-    python benchmarks/bench_development.py [--genomes 300] [--command-genomes 600]
+    python benchmarks/bench_development.py [--genomes 300] [--command-genomes 2000]
 
 1. One core: the compiled engine in this process (genome -> network with diameter and
    I/O, i.e. everything ``morphoplast develop`` does per line except JSON), on the 10x10
@@ -13,6 +13,8 @@
    each: the start-up (the 1-line run) and the marginal time per genome (the difference
    over the extra lines), against the reference's 265 ms per genome through its own code
    (issue 14's measurement; the published code is not in this sandbox). Target: >= 200x.
+   The start-up varies by a few tenths of a second from run to run, which the marginal
+   time inherits divided by the line count: 2,000 lines keep that under about 0.15 ms.
 """
 
 from __future__ import annotations
@@ -90,7 +92,7 @@ def command_figures(count: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--genomes", type=int, default=300)
-    parser.add_argument("--command-genomes", type=int, default=600)
+    parser.add_argument("--command-genomes", type=int, default=2000)
     args = parser.parse_args()
     print(f"machine: {os.cpu_count()} cores; figures are per core (one process)")
     for name, (start, size, dims, target, published) in POOLS.items():

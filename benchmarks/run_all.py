@@ -10,7 +10,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 QUICK = {
-    "bench_development.py": ["--genomes", "100", "--command-genomes", "200"],
+    "bench_development.py": ["--genomes", "100", "--command-genomes", "600"],
     "bench_campaign.py": ["--runs", "1", "--generations", "20", "--ties", "reference"],
     "bench_sweep.py": (
         "--per-stratum 3 --weak 20 --memory-networks 60 240 --ga-generations 10".split()

@@ -34,16 +34,17 @@ from .cli import compose
 from .errors import UsageError
 
 # Per-core costs measured by the benchmarks on the 2-core development machine (December
-# 2026; benchmarks/bench_sweep.py, bench_campaign.py, bench_development.py): seconds per
-# unit. Re-measure on another machine and pass ``rates.<name>=...``.
+# 20, 2026, an AMD EPYC of the Zen 5 generation; benchmarks/bench_sweep.py and
+# bench_development.py), rounded up: seconds per unit. Re-measure on another machine and
+# pass ``rates.<name>=...``.
 DEFAULT_RATES = {
-    "cartpole_seed": 0.004,  # pool: develop one sampled genome (+ baseline when valid)
+    "cartpole_seed": 0.003,  # pool: develop one sampled genome (+ baseline when valid)
     "acrobot_seed": 0.030,
-    "cartpole_point_pool": 1 / 407,  # one network x grid point (20 episodes), pool mix
-    "cartpole_point_nonweak": 1 / 30,  # the same for non-weak networks (longer episodes)
-    "acrobot_point": 1 / 4.8,
-    "cartpole_ga_run": 80.0,  # one 50 x 201 GA run, core-seconds
-    "acrobot_ga_run": 1300.0,  # Acrobot C run 1000, 201 generations: 652 s on 2 workers
+    "cartpole_point_pool": 1 / 650,  # one network x grid point (20 episodes), pool mix
+    "cartpole_point_nonweak": 1 / 60,  # the same for non-weak networks (longer episodes)
+    "acrobot_point": 1 / 9,  # the 22- and 248-point grids, static and non-stationary
+    "cartpole_ga_run": 40.0,  # one 50 x 201 GA run, core-seconds (conditions A, B, C)
+    "acrobot_ga_run": 130.0,
 }
 # published non-weak networks per CartPole valid network / per Acrobot sampled genome
 NONWEAK_FRACTION = {"cartpole": 2_362 / 50_000, "acrobot": 513 / 5_000}
