@@ -175,7 +175,7 @@ def main() -> None:
         ]
     )
     # each Acrobot grid timed on its own: the extended grid's micro-eta points end their
-    # episodes sooner (about 0.4-0.6x the 22-point grid's cost per point)
+    # episodes sooner (0.4-0.8x the 22-point grid's cost per point, by network)
     acro_cost = {kind: seconds_per_point(specs[kind], acro) for kind in ACROBOT_KINDS}
     for grid in ("", "extended_"):
         print(
