@@ -55,7 +55,12 @@ KINDS = {
     "acrobot_extended_static": "acrobot_extended_static",
     "acrobot_extended_ns": "acrobot_extended_nonstationary",
 }
-ACROBOT_KINDS = ("acrobot_static", "acrobot_ns", "acrobot_extended_static", "acrobot_extended_ns")
+# the Acrobot grids: (static, non-stationary) kinds of each
+ACROBOT_GRIDS = {
+    "primary": ("acrobot_static", "acrobot_ns"),
+    "extended": ("acrobot_extended_static", "acrobot_extended_ns"),
+}
+ACROBOT_KINDS = tuple(kind for kinds in ACROBOT_GRIDS.values() for kind in kinds)
 # Published pool composition (paper, section 3.2 / Acrobot section 4.4)
 CARTPOLE_STRATA = {
     "weak": 47_638,
@@ -177,11 +182,10 @@ def main() -> None:
     # each Acrobot grid timed on its own: the extended grid's micro-eta points end their
     # episodes sooner (0.4-0.8x the 22-point grid's cost per point, by network)
     acro_cost = {kind: seconds_per_point(specs[kind], acro) for kind in ACROBOT_KINDS}
-    for grid in ("", "extended_"):
+    for grid, (static, ns) in ACROBOT_GRIDS.items():
         print(
-            f"  acrobot {grid.rstrip('_') or 'primary'} ({size(f'acrobot_{grid}static')} "
-            f"points): {1 / acro_cost[f'acrobot_{grid}static']:.1f} evaluations/s/core "
-            f"static, {1 / acro_cost[f'acrobot_{grid}ns']:.1f} non-stationary"
+            f"  acrobot {grid} ({size(static)} points): {1 / acro_cost[static]:.1f} "
+            f"evaluations/s/core static, {1 / acro_cost[ns]:.1f} non-stationary"
         )
 
     # pool generation: seconds per sampled seed (develop + validity + baseline if valid)
