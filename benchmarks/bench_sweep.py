@@ -1,11 +1,15 @@
 """Sweep throughput and the projected time of the whole paper programme on this machine.
 
-    python benchmarks/bench_sweep.py [--per-stratum 8] [--weak 60] [--workers 2]
+    python benchmarks/bench_sweep.py [--per-stratum 8] [--weak 60] [--acrobot-per-stratum 1]
+                                     [--workers 2]
 
 1. Measures, per stratum and experiment kind, the cost of one network x grid point
    (20 episodes, baseline shared) through the sweep's own job function, on a sample of
    the published CartPole networks (../shared/golden, competent strata) and freshly
-   sampled weak pool networks, and on the golden Acrobot networks.
+   sampled weak pool networks, on random-RNN controls of the sampled competent networks
+   (the pool's own control generator: mostly weak, short episodes, so the control costs
+   far less per point than its sources), and on golden Acrobot networks of each stratum
+   (``--acrobot-per-stratum``), weighted by the published pool's stratum counts.
 2. Projects the paper's programme (pool of 50,000 x 75 points, extended, non-stationary,
    OFF->ON, dose-response, Acrobot, random-RNN control, and the 180 GA runs: CartPole and
    Acrobot, conditions A, B, C x 30, from one whole run of each, or ``--ga-generations``)
@@ -36,7 +40,7 @@ from morphoplast.evo.fitness import individual_fitness
 from morphoplast.evo.toolbox import make_toolbox
 from morphoplast.runs.campaign import campaign_specs
 from morphoplast.runs.cli import compose
-from morphoplast.runs.pool import PoolSpec, genome_chunk
+from morphoplast.runs.pool import PoolSpec, control_chunk, genome_chunk
 from morphoplast.runs.sweep import SweepSpec, network_rows, sweep_spec
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -69,8 +73,11 @@ CARTPOLE_STRATA = {
     "near_perfect": 102,
     "perfect": 769,
 }
-ACROBOT_NONWEAK = 513
-CONTROL_NETWORKS = 11_810
+# the published Acrobot pool's 513 non-weak networks by stratum (paper, Table 4)
+ACROBOT_STRATA = {"low_mid": 71, "high_mid": 74, "near_perfect": 281, "perfect": 87}
+ACROBOT_NONWEAK = sum(ACROBOT_STRATA.values())
+CONTROL_PER_NETWORK = 5  # random digraphs per competent network (11,810 in all)
+CONTROL_SEED = 0
 PUBLISHED_CORE_HOURS = 7_700
 # the GA campaigns (spec section 7): per task (campaign preset) conditions A, B, C x 30
 # runs of 201 generations (the initial population and 200 bred ones)
@@ -90,6 +97,13 @@ def pool_rows_of(records: list[dict]) -> list[dict]:
         }
         for r in records
     ]
+
+
+def control_rows(records: list[dict]) -> list[dict]:
+    """The random-RNN control pool rows (``pool control.enabled=true``, one per network)
+    of golden networks: random digraphs with their neuron and edge counts."""
+    sources = [{**r, "baseline_seeds": r["pool_eval_seeds"]} for r in records]
+    return control_chunk("cartpole", 1, CONTROL_SEED, sources)
 
 
 def study(name: str) -> SweepSpec:
@@ -127,6 +141,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-stratum", type=int, default=8)
     parser.add_argument("--weak", type=int, default=60)
+    parser.add_argument("--acrobot-per-stratum", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--memory-networks", type=int, nargs=2, default=(200, 800))
     parser.add_argument(
@@ -136,11 +151,12 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     cartpole = [r for r in load_golden("cartpole_networks") if r["stratum"] != "weak"]
-    by_stratum = {}
+    by_stratum, controls = {}, {}
     for s in ("low_mid", "high_mid", "near_perfect", "perfect"):
         group = [r for r in cartpole if r["stratum"] == s]
         take = rng.choice(len(group), size=min(args.per_stratum, len(group)), replace=False)
         by_stratum[s] = pool_rows_of([group[i] for i in sorted(take)])
+        controls[s] = control_rows([group[i] for i in sorted(take)])
     weak_rows = [
         r
         for r in genome_chunk(
@@ -163,6 +179,9 @@ def main() -> None:
             if s == "weak" and kind not in ("primary", "extended"):
                 continue  # the other experiments exclude weak networks
             cost[kind, s] = seconds_per_point(specs[kind], rows)
+    # the control's networks are mostly weak (short episodes) whatever their source
+    for s, rows in controls.items():
+        cost["control", s] = seconds_per_point(specs["primary"], rows)
     primary_rate = {s: 1 / cost["primary", s] for s in by_stratum}
     print("\nprimary sweep, evaluations (network x point x 20 episodes) per second per core:")
     for s, rate in primary_rate.items():
@@ -173,19 +192,29 @@ def main() -> None:
         f"  published pool mix: {pool_rate:.1f} evaluations/s/core, "
         f"{args.workers * pool_rate:.1f}/s on {args.workers} cores"
     )
+    control_mix = sum(CARTPOLE_STRATA[s] * cost["control", s] for s in controls)
+    control_rate = sum(CARTPOLE_STRATA[s] for s in controls) / control_mix
+    print(f"  random-RNN control (published source mix): {control_rate:.1f} evaluations/s/core")
 
-    acro = pool_rows_of(
-        [r for r in load_golden("acrobot_networks") if r["stratum"] != "weak"][
-            : max(2, args.per_stratum // 2)
-        ]
-    )
-    # each Acrobot grid timed on its own: the extended grid's micro-eta points end their
-    # episodes sooner (0.4-0.8x the 22-point grid's cost per point, by network)
-    acro_cost = {kind: seconds_per_point(specs[kind], acro) for kind in ACROBOT_KINDS}
+    # Acrobot: golden networks of each stratum (weak ones and strong ones end their
+    # episodes at different times), weighted by the published counts; each grid timed on
+    # its own: the extended grid's micro-eta points end their episodes sooner (0.4-0.8x
+    # the 22-point grid's cost per point, by network)
+    acrobot = [r for r in load_golden("acrobot_networks") if r["stratum"] != "weak"]
+    acro_cost = {}
+    for s in ACROBOT_STRATA:
+        rows = pool_rows_of([r for r in acrobot if r["stratum"] == s][: args.acrobot_per_stratum])
+        for kind in ACROBOT_KINDS:
+            acro_cost[kind, s] = seconds_per_point(specs[kind], rows)
+
+    def acro_mix(kind: str) -> float:  # seconds per point, averaged over the 513
+        return sum(n * acro_cost[kind, s] for s, n in ACROBOT_STRATA.items()) / ACROBOT_NONWEAK
+
     for grid, (static, ns) in ACROBOT_GRIDS.items():
         print(
-            f"  acrobot {grid} ({size(static)} points): {1 / acro_cost[static]:.1f} "
-            f"evaluations/s/core static, {1 / acro_cost[ns]:.1f} non-stationary"
+            f"  acrobot {grid} ({size(static)} points, published mix): "
+            f"{1 / acro_mix(static):.1f} evaluations/s/core static, "
+            f"{1 / acro_mix(ns):.1f} non-stationary"
         )
 
     # pool generation: seconds per sampled seed (develop + validity + baseline if valid)
@@ -235,10 +264,12 @@ def main() -> None:
         "Acrobot pool 5,000 genomes": 5_000 * acro_seed_cost,
         f"Acrobot {ACROBOT_NONWEAK} x ({size('acrobot_static')} + "
         f"{size('acrobot_extended_static')}) static + non-stationary": ACROBOT_NONWEAK
-        * sum(size(kind) * acro_cost[kind] for kind in ACROBOT_KINDS),
-        f"random-RNN control 11,810 x {size('primary')}": size("primary")
-        * CONTROL_NETWORKS
-        * cost["primary", "low_mid"],
+        * sum(size(kind) * acro_mix(kind) for kind in ACROBOT_KINDS),
+        f"random-RNN control {CONTROL_PER_NETWORK * n_nonweak:,} x {size('primary')}": size(
+            "primary"
+        )
+        * CONTROL_PER_NETWORK
+        * mix("control", nonweak),
     }
     for task in GA_TASKS:
         programme[f"GA {task}: A, B, C x {GA_RUNS} runs x {GA_GENERATIONS} generations"] = (
