@@ -157,7 +157,9 @@ class Episodes:
 @dataclass(frozen=True)
 class Evaluation:
     """Per-(point, episode) results, arrays of shape (P, S). ``evaluated`` is False for a
-    network below the task's minimum size (every array then holds NaN)."""
+    network below the task's minimum size (every array then holds NaN). The derived
+    arrays are computed once: a sweep reads them point by point, and recomputing them
+    (under ``np.errstate``) for each of 75 points took about 2 ms per network."""
 
     points: Points
     seeds: tuple[int, ...]
@@ -169,20 +171,20 @@ class Evaluation:
     dw2_sum: np.ndarray
     evaluated: bool = True
 
-    @property
+    @cached_property
     def phase2_rewards(self) -> np.ndarray:
         return self.rewards - self.phase1_rewards
 
-    @property
+    @cached_property
     def mean_abs_dw(self) -> np.ndarray:
         """Mean over an episode's steps of the per-step mean |delta w| over edges."""
         return _ratio(self.dw1_sum + self.dw2_sum, self.lengths)
 
-    @property
+    @cached_property
     def phase1_mean_abs_dw(self) -> np.ndarray:
         return _ratio(self.dw1_sum, self.phase1_lengths)
 
-    @property
+    @cached_property
     def phase2_mean_abs_dw(self) -> np.ndarray:
         return _ratio(self.dw2_sum, self.lengths - self.phase1_lengths)
 
