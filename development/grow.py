@@ -355,6 +355,17 @@ def grow_axons(
 
 
 @numba.njit(cache=True)
+def same_bits(a, b):
+    """Whether two C-contiguous arrays of one shape and 8-byte dtype hold the same bits."""
+    x = a.reshape(-1).view(np.uint64)
+    y = b.reshape(-1).view(np.uint64)
+    for i in range(x.size):
+        if x[i] != y[i]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
 def advance(
     n_steps,
     M,
@@ -378,17 +389,37 @@ def advance(
     connect_threshold,
     roles,
 ):
-    """Run ``n_steps`` development steps in place; returns the (maybe regrown) event buffers."""
+    """Run ``n_steps`` development steps in place; returns the (maybe regrown) event buffers.
+
+    The morphogens and the cells evolve by themselves (axons change neither), and often
+    come to a fixed point: a step that leaves M, the progenitors and the neurons bit for
+    bit as they were (52 of 60 valid 10x10 pool genomes, at step 49 in the median of 200;
+    13 of 30 20x20 ones). Every later step would leave them so too, so from then on only
+    the axons grow: the same states, step by step, for less than half the work.
+    """
     div, dif, guide, conn, wgt = roles[0], roles[1], roles[2], roles[3], roles[4]
     scratch = np.empty(M.shape[1:])
     chosen = np.empty((M.shape[1] * M.shape[2], 2), dtype=np.int64)
     on_axon_mark = np.full(M.shape[1:], -1, dtype=np.int64)
+    M_before = np.empty_like(M)
+    progenitor_before = np.empty_like(progenitor)
+    neuron_before = np.empty_like(neuron)
+    fixed = False
     for _ in range(n_steps):
-        secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
-        inhibit(M, inhibition)
-        diffuse(M, kernels, diffusion_rate, scratch)
-        divide(M[div], division_threshold, progenitor, neuron, position, counters, chosen)
-        differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
+        if not fixed:
+            M_before[:] = M
+            progenitor_before[:] = progenitor
+            neuron_before[:] = neuron
+            secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
+            inhibit(M, inhibition)
+            diffuse(M, kernels, diffusion_rate, scratch)
+            divide(M[div], division_threshold, progenitor, neuron, position, counters, chosen)
+            differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
+            fixed = (
+                same_bits(M, M_before)
+                and same_bits(progenitor, progenitor_before)
+                and same_bits(neuron, neuron_before)
+            )
         events_src, events_tgt, events_w = with_event_room(
             events_src, events_tgt, events_w, counters[1], counters[0]
         )

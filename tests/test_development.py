@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from golden import load_golden
 from morphoplast.development import Genome, develop, develop_snapshots, grow_network
-from morphoplast.development.grow import convolve_wrap
+from morphoplast.development.grow import _ARRAY_FIELDS, GridState, convolve_wrap, grown_state, step
 from morphoplast.development.network import Network
 from morphoplast.development.reference import develop_reference
 from scipy.signal import convolve2d
@@ -81,6 +81,43 @@ def test_snapshots_follow_development():
     assert not np.array_equal(snaps[0].morphogens, snaps[1].morphogens)
     final = develop(g)
     assert (final.source == conn.source).all() and (final.weight == conn.weight).all()
+
+
+def _fixed_point_step(genome: Genome) -> int | None:
+    """The first step after which morphogens and cells stay as they are (one step at a
+    time, so the engine never skips anything), or None."""
+    state, first = GridState.start(genome), None
+    for t in range(1, genome.max_growth_steps + 1):
+        before = (state.morphogens.copy(), state.progenitor.copy(), state.neuron.copy())
+        step(state, genome, 1)
+        same = all(
+            np.array_equal(a.view(np.uint64), b.view(np.uint64))
+            for a, b in zip(before, (state.morphogens, state.progenitor, state.neuron), strict=True)
+        )
+        first = (first or t) if same else None
+    return first
+
+
+def test_after_the_fixed_point_only_axons_grow_to_the_same_states():
+    """Once a step leaves morphogens and cells as they were, ``advance`` grows only the
+    axons: the whole grid state after all the steps in one call (axons, events, counters
+    included) is bit for bit the one of stepping one step per call, which skips nothing."""
+    genomes = [Genome.from_dict(r["genome"]) for r in load_golden("cartpole_networks")[:40]]
+    genomes += [Genome.from_dict(r["genome"]) for r in load_golden("ga_individuals")[:10]]
+    fixed = [_fixed_point_step(g) for g in genomes]
+    assert sum(f is not None and f < 100 for f in fixed) >= 10  # the skip does happen
+    for genome in genomes:
+        at_once = grown_state(genome)
+        one_by_one = GridState.start(genome)
+        for _ in range(genome.max_growth_steps):
+            step(one_by_one, genome, 1)
+        assert at_once.step == one_by_one.step
+        for name in _ARRAY_FIELDS:
+            a, b = getattr(at_once, name), getattr(one_by_one, name)
+            k = at_once.n_events if name.startswith("event_") else a.size
+            assert np.array_equal(
+                a.reshape(-1)[:k].view(np.uint8), b.reshape(-1)[:k].view(np.uint8)
+            ), name
 
 
 def test_tiny_grids_develop_without_error():
