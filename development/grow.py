@@ -291,6 +291,57 @@ def with_event_room(events_src, events_tgt, events_w, used, room):
 
 
 @numba.njit(cache=True)
+def axon_step(
+    cell,
+    guidance,
+    connect,
+    growth_threshold,
+    connect_threshold,
+    neuron,
+    axon,
+    axon_len,
+    on_axon_mark,
+):
+    """One growth step of ``cell``'s axon. Returns the target neuron's id when the axon
+    connects (it is then reset to its soma), 0 when it grew, -1 when nothing changed.
+    on_axon_mark: int64[X, Y] scratch, all < 0 before and after: the axon's cells are
+    marked with the cell's id, so "is this neighbour on the axon?" is one lookup, not a
+    scan of the axon per neighbour."""
+    X, Y = guidance.shape
+    length = axon_len[cell]
+    tx, ty = axon[cell, length - 1, 0], axon[cell, length - 1, 1]
+    if length > 1:
+        target = neuron[tx, ty]
+        if target and connect[tx, ty] >= connect_threshold:
+            axon_len[cell] = 1
+            return target
+    if length == axon.shape[1]:
+        return -1
+    for i in range(length):
+        on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = cell
+    best_x = -1
+    best_y = -1
+    best_value = -np.inf
+    xs = (wrap(tx - 1, X), tx, wrap(tx + 1, X))  # (tx + dx) % X for dx = -1, 0, 1
+    ys = (wrap(ty - 1, Y), ty, wrap(ty + 1, Y))
+    for d in range(8):
+        px = xs[_NEIGHBOURS[d, 0] + 1]
+        py = ys[_NEIGHBOURS[d, 1] + 1]
+        on_axon = on_axon_mark[px, py] == cell
+        value = guidance[px, py]
+        if not on_axon and value >= growth_threshold and value > best_value:
+            best_x, best_y, best_value = px, py, value
+    for i in range(length):  # unmark (a later cell may share these grid cells)
+        on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = -1
+    if best_x < 0:
+        return -1
+    axon[cell, length, 0] = best_x
+    axon[cell, length, 1] = best_y
+    axon_len[cell] = length + 1
+    return 0
+
+
+@numba.njit(cache=True)
 def grow_axons(
     guidance,
     connect,
@@ -307,51 +358,117 @@ def grow_axons(
     events_w,
     on_axon_mark,
 ):
-    """One growth step of every axon; a connection is appended to the event buffers (room
-    for one per cell: ``with_event_room``). on_axon_mark: int64[X, Y] scratch, all < 0 at
-    the first call: an axon's cells are marked with the cell's id, so "is this neighbour
-    on the axon?" is one lookup, not a scan of the axon per neighbour."""
-    X, Y = guidance.shape
-    max_len = axon.shape[1]
+    """One growth step of every axon, in cell order; a connection is appended to the event
+    buffers (room for one per cell: ``with_event_room``)."""
     for cell in range(1, counters[0]):
-        length = axon_len[cell]
-        if length == 0:
+        if axon_len[cell] == 0:
             continue
-        tx, ty = axon[cell, length - 1, 0], axon[cell, length - 1, 1]
-        if length > 1:
-            target = neuron[tx, ty]
-            if target and connect[tx, ty] >= connect_threshold:
-                k = counters[1]
-                events_src[k] = cell
-                events_tgt[k] = target
-                events_w[k] = connection_weight(
-                    Mw, position[cell, 0], position[cell, 1], position[target, 0],
-                    position[target, 1]
-                )  # fmt: skip
-                counters[1] = k + 1
-                axon_len[cell] = 1
+        target = axon_step(
+            cell, guidance, connect, growth_threshold, connect_threshold, neuron, axon,
+            axon_len, on_axon_mark
+        )  # fmt: skip
+        if target > 0:
+            k = counters[1]
+            events_src[k] = cell
+            events_tgt[k] = target
+            events_w[k] = connection_weight(
+                Mw, position[cell, 0], position[cell, 1], position[target, 0],
+                position[target, 1]
+            )  # fmt: skip
+            counters[1] = k + 1
+
+
+@numba.njit(cache=True)
+def grow_axons_in_fixed_fields(
+    n_steps,
+    guidance,
+    connect,
+    Mw,
+    growth_threshold,
+    connect_threshold,
+    neuron,
+    position,
+    axon,
+    axon_len,
+    counters,
+    events_src,
+    events_tgt,
+    events_w,
+    on_axon_mark,
+):
+    """``n_steps`` calls of ``grow_axons`` when the morphogens and cells no longer change:
+    the same axons and the same events in the same order, without most of the steps.
+
+    In fixed fields each axon follows its own map, so it is simulated alone until it
+    stops changing (then it never changes again) or it has connected twice: from its
+    first reset on it regrows the same path, so it connects again every P steps (P: the
+    time between the two), to the same target with the same weight, and ends where
+    ``(steps left) mod P`` more steps take it. The events are then written in the
+    order the steps would append them: by step, and by cell within a step.
+    Returns the (maybe regrown) event buffers."""
+    n_cells = counters[0]
+    # per cell: step (1-based) and target of up to two simulated connections; after the
+    # second, one every `period` steps to the second's target, `repeats` times
+    first_step = np.zeros(n_cells, np.int64)
+    first_target = np.zeros(n_cells, np.int64)
+    second_step = np.zeros(n_cells, np.int64)
+    second_target = np.zeros(n_cells, np.int64)
+    period = np.ones(n_cells, np.int64)
+    repeats = np.zeros(n_cells, np.int64)
+    total = 0
+    for cell in range(1, n_cells):
+        if axon_len[cell] == 0:
+            continue
+        t = 0
+        while t < n_steps:
+            t += 1
+            target = axon_step(
+                cell, guidance, connect, growth_threshold, connect_threshold, neuron, axon,
+                axon_len, on_axon_mark
+            )  # fmt: skip
+            if target < 0:
+                break
+            if target == 0:
                 continue
-        if length < max_len:
-            for i in range(length):
-                on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = cell
-            best_x = -1
-            best_y = -1
-            best_value = -np.inf
-            xs = (wrap(tx - 1, X), tx, wrap(tx + 1, X))  # (tx + dx) % X for dx = -1, 0, 1
-            ys = (wrap(ty - 1, Y), ty, wrap(ty + 1, Y))
-            for d in range(8):
-                px = xs[_NEIGHBOURS[d, 0] + 1]
-                py = ys[_NEIGHBOURS[d, 1] + 1]
-                on_axon = on_axon_mark[px, py] == cell
-                value = guidance[px, py]
-                if not on_axon and value >= growth_threshold and value > best_value:
-                    best_x, best_y, best_value = px, py, value
-            if best_x >= 0:
-                axon[cell, length, 0] = best_x
-                axon[cell, length, 1] = best_y
-                axon_len[cell] = length + 1
-            for i in range(length):  # unmark (a later cell may share these grid cells)
-                on_axon_mark[axon[cell, i, 0], axon[cell, i, 1]] = -1
+            total += 1
+            if first_step[cell] == 0:
+                first_step[cell], first_target[cell] = t, target
+                continue
+            second_step[cell], second_target[cell] = t, target
+            period[cell] = t - first_step[cell]
+            repeats[cell] = (n_steps - t) // period[cell]
+            total += repeats[cell]
+            for _ in range((n_steps - t) % period[cell]):  # fewer steps than a period:
+                axon_step(  # growth only, no connection
+                    cell, guidance, connect, growth_threshold, connect_threshold, neuron,
+                    axon, axon_len, on_axon_mark
+                )  # fmt: skip
+            break
+    events_src, events_tgt, events_w = with_event_room(
+        events_src, events_tgt, events_w, counters[1], total
+    )
+    k = counters[1]
+    for t in range(1, n_steps + 1):
+        for cell in range(1, n_cells):
+            if t == first_step[cell]:
+                target = first_target[cell]
+            elif t == second_step[cell] or (
+                t > second_step[cell] > 0
+                and (t - second_step[cell]) % period[cell] == 0
+                and (t - second_step[cell]) // period[cell] <= repeats[cell]
+            ):
+                target = second_target[cell]
+            else:
+                continue
+            events_src[k] = cell
+            events_tgt[k] = target
+            events_w[k] = connection_weight(
+                Mw, position[cell, 0], position[cell, 1], position[target, 0],
+                position[target, 1]
+            )  # fmt: skip
+            k += 1
+    counters[1] = k
+    return events_src, events_tgt, events_w
 
 
 @numba.njit(cache=True)
@@ -395,7 +512,7 @@ def advance(
     come to a fixed point: a step that leaves M, the progenitors and the neurons bit for
     bit as they were (52 of 60 valid 10x10 pool genomes, at step 49 in the median of 200;
     13 of 30 20x20 ones). Every later step would leave them so too, so from then on only
-    the axons grow: the same states, step by step, for less than half the work.
+    the axons grow, by periods (``grow_axons_in_fixed_fields``): the same final state.
     """
     div, dif, guide, conn, wgt = roles[0], roles[1], roles[2], roles[3], roles[4]
     scratch = np.empty(M.shape[1:])
@@ -404,22 +521,25 @@ def advance(
     M_before = np.empty_like(M)
     progenitor_before = np.empty_like(progenitor)
     neuron_before = np.empty_like(neuron)
-    fixed = False
-    for _ in range(n_steps):
-        if not fixed:
-            M_before[:] = M
-            progenitor_before[:] = progenitor
-            neuron_before[:] = neuron
-            secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
-            inhibit(M, inhibition)
-            diffuse(M, kernels, diffusion_rate, scratch)
-            divide(M[div], division_threshold, progenitor, neuron, position, counters, chosen)
-            differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
-            fixed = (
-                same_bits(M, M_before)
-                and same_bits(progenitor, progenitor_before)
-                and same_bits(neuron, neuron_before)
-            )
+    for i in range(n_steps):
+        M_before[:] = M
+        progenitor_before[:] = progenitor
+        neuron_before[:] = neuron
+        secrete(M, progenitor, neuron, progenitor_rates, neuron_rates)
+        inhibit(M, inhibition)
+        diffuse(M, kernels, diffusion_rate, scratch)
+        divide(M[div], division_threshold, progenitor, neuron, position, counters, chosen)
+        differentiate(M[dif], differentiation_threshold, progenitor, neuron, axon, axon_len)
+        if (
+            same_bits(M, M_before)
+            and same_bits(progenitor, progenitor_before)
+            and same_bits(neuron, neuron_before)
+        ):  # the fixed point: this step's axon step and all the later ones
+            return grow_axons_in_fixed_fields(
+                n_steps - i, M[guide], M[conn], M[wgt], growth_threshold, connect_threshold,
+                neuron, position, axon, axon_len, counters, events_src, events_tgt, events_w,
+                on_axon_mark
+            )  # fmt: skip
         events_src, events_tgt, events_w = with_event_room(
             events_src, events_tgt, events_w, counters[1], counters[0]
         )

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from golden import load_golden
 from morphoplast.development import Genome, develop, develop_snapshots, grow_network
-from morphoplast.development.grow import _ARRAY_FIELDS, GridState, convolve_wrap, grown_state, step
+from morphoplast.development import grow as G
+from morphoplast.development.grow import _ARRAY_FIELDS, GridState, convolve_wrap, grown_state
 from morphoplast.development.network import Network
-from morphoplast.development.reference import develop_reference
+from morphoplast.development.reference import develop_reference, morphogen_roles
 from scipy.signal import convolve2d
 
 TASK_DIMS = {"cartpole": (4, 2), "acrobot": (6, 3), "acrobot_ns": (6, 3)}
@@ -83,41 +84,58 @@ def test_snapshots_follow_development():
     assert (final.source == conn.source).all() and (final.weight == conn.weight).all()
 
 
-def _fixed_point_step(genome: Genome) -> int | None:
-    """The first step after which morphogens and cells stay as they are (one step at a
-    time, so the engine never skips anything), or None."""
-    state, first = GridState.start(genome), None
-    for t in range(1, genome.max_growth_steps + 1):
-        before = (state.morphogens.copy(), state.progenitor.copy(), state.neuron.copy())
-        step(state, genome, 1)
-        same = all(
-            np.array_equal(a.view(np.uint64), b.view(np.uint64))
-            for a, b in zip(before, (state.morphogens, state.progenitor, state.neuron), strict=True)
-        )
+def _every_kernel_every_step(genome: Genome) -> tuple[GridState, int | None]:
+    """Development with every kernel run at every step (no step skipped), and the first
+    step after which the morphogens and cells stay as they are (None: never)."""
+    g, state, first = genome, GridState.start(genome), None
+    div, dif, guide, conn, wgt = morphogen_roles(g.num_morphogens)
+    M = state.morphogens
+    scratch, mark = np.empty(M.shape[1:]), np.full(M.shape[1:], -1, dtype=np.int64)
+    chosen = np.empty((M.shape[1] * M.shape[2], 2), dtype=np.int64)
+    for t in range(1, g.max_growth_steps + 1):
+        before = [a.copy() for a in (M, state.progenitor, state.neuron)]
+        G.secrete(M, state.progenitor, state.neuron, g.progenitor_secretion_rates,
+                  g.neuron_secretion_rates)  # fmt: skip
+        G.inhibit(M, g.inhibition_matrix)
+        G.diffuse(M, g.diffusion_patterns, g.diffusion_rate, scratch)
+        G.divide(M[div], g.division_threshold, state.progenitor, state.neuron, state.position,
+                 state.counters, chosen)  # fmt: skip
+        G.differentiate(M[dif], g.cell_differentiation_threshold, state.progenitor,
+                        state.neuron, state.axon, state.axon_len)  # fmt: skip
+        state.event_source, state.event_target, state.event_weight = G.with_event_room(
+            state.event_source, state.event_target, state.event_weight, state.counters[1],
+            state.counters[0],
+        )  # fmt: skip
+        G.grow_axons(M[guide], M[conn], M[wgt], g.axon_growth_threshold,
+                     g.axon_connect_threshold, state.neuron, state.position, state.axon,
+                     state.axon_len, state.counters, state.event_source, state.event_target,
+                     state.event_weight, mark)  # fmt: skip
+        after = (M, state.progenitor, state.neuron)
+        same = all(G.same_bits(a, b) for a, b in zip(before, after, strict=True))
         first = (first or t) if same else None
-    return first
+    state.step = g.max_growth_steps
+    return state, first
 
 
 def test_after_the_fixed_point_only_axons_grow_to_the_same_states():
     """Once a step leaves morphogens and cells as they were, ``advance`` grows only the
-    axons: the whole grid state after all the steps in one call (axons, events, counters
-    included) is bit for bit the one of stepping one step per call, which skips nothing."""
+    axons, and those by periods: the whole grid state after all the steps (axons, events
+    and counters included) is bit for bit the one of running every kernel at every step."""
     genomes = [Genome.from_dict(r["genome"]) for r in load_golden("cartpole_networks")[:40]]
     genomes += [Genome.from_dict(r["genome"]) for r in load_golden("ga_individuals")[:10]]
-    fixed = [_fixed_point_step(g) for g in genomes]
-    assert sum(f is not None and f < 100 for f in fixed) >= 10  # the skip does happen
+    skipped = 0
     for genome in genomes:
-        at_once = grown_state(genome)
-        one_by_one = GridState.start(genome)
-        for _ in range(genome.max_growth_steps):
-            step(one_by_one, genome, 1)
-        assert at_once.step == one_by_one.step
+        want, first = _every_kernel_every_step(genome)
+        skipped += first is not None and first < 100
+        got = grown_state(genome)
+        assert got.step == want.step and got.n_events == want.n_events
         for name in _ARRAY_FIELDS:
-            a, b = getattr(at_once, name), getattr(one_by_one, name)
-            k = at_once.n_events if name.startswith("event_") else a.size
+            a, b = getattr(got, name), getattr(want, name)
+            k = want.n_events if name.startswith("event_") else b.size
             assert np.array_equal(
                 a.reshape(-1)[:k].view(np.uint8), b.reshape(-1)[:k].view(np.uint8)
             ), name
+    assert skipped >= 10  # most of these genomes do reach the fixed point early
 
 
 def test_tiny_grids_develop_without_error():
