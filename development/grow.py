@@ -341,6 +341,16 @@ def axon_step(
     return 0
 
 
+@numba.njit(inline="always", cache=True)
+def write_event(k, cell, target, Mw, position, events_src, events_tgt, events_w):
+    """Connection event ``k``: ``cell``'s axon reached neuron ``target``."""
+    events_src[k] = cell
+    events_tgt[k] = target
+    events_w[k] = connection_weight(
+        Mw, position[cell, 0], position[cell, 1], position[target, 0], position[target, 1]
+    )
+
+
 @numba.njit(cache=True)
 def grow_axons(
     guidance,
@@ -368,14 +378,8 @@ def grow_axons(
             axon_len, on_axon_mark
         )  # fmt: skip
         if target > 0:
-            k = counters[1]
-            events_src[k] = cell
-            events_tgt[k] = target
-            events_w[k] = connection_weight(
-                Mw, position[cell, 0], position[cell, 1], position[target, 0],
-                position[target, 1]
-            )  # fmt: skip
-            counters[1] = k + 1
+            write_event(counters[1], cell, target, Mw, position, events_src, events_tgt, events_w)
+            counters[1] += 1
 
 
 @numba.njit(cache=True)
@@ -460,12 +464,7 @@ def grow_axons_in_fixed_fields(
                 target = second_target[cell]
             else:
                 continue
-            events_src[k] = cell
-            events_tgt[k] = target
-            events_w[k] = connection_weight(
-                Mw, position[cell, 0], position[cell, 1], position[target, 0],
-                position[target, 1]
-            )  # fmt: skip
+            write_event(k, cell, target, Mw, position, events_src, events_tgt, events_w)
             k += 1
     counters[1] = k
     return events_src, events_tgt, events_w
