@@ -41,6 +41,7 @@ DEFAULT_RATES = {
     "cartpole_seed": 0.003,  # pool: develop one sampled genome (+ baseline when valid)
     "acrobot_seed": 0.030,
     "cartpole_point_pool": 1 / 650,  # one network x grid point (20 episodes), pool mix
+    "cartpole_point_control": 1 / 800,  # the same for the random-RNN control (mostly weak)
     "cartpole_point_nonweak": 1 / 60,  # the same for non-weak networks (longer episodes)
     "acrobot_point": 1 / 9,  # the 22- and 248-point grids, static and non-stationary
     "cartpole_ga_run": 40.0,  # one 50 x 201 GA run, core-seconds (conditions A, B, C)
@@ -173,7 +174,9 @@ def plan(scale_name: str, out: Path, uri: str, rates: dict[str, float]) -> list[
         networks = _sweep_networks(study, task, size, caps)
         if task == "acrobot":
             rate = rates["acrobot_point"]
-        elif study in ("primary", "control"):
+        elif study == "control":
+            rate = rates["cartpole_point_control"]
+        elif study == "primary":
             rate = rates["cartpole_point_pool"]
         else:
             rate = rates["cartpole_point_nonweak"]
