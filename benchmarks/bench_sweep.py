@@ -11,10 +11,10 @@
    far less per point than its sources), and on golden Acrobot networks of each stratum
    (``--acrobot-per-stratum``), weighted by the published pool's stratum counts.
 2. Projects the paper's programme (pool of 50,000 x 75 points, extended, non-stationary,
-   OFF->ON, dose-response, Acrobot, random-RNN control, and the 180 GA runs: CartPole and
-   Acrobot, conditions A, B, C x 30, from one whole run of each, or ``--ga-generations``)
-   with the published stratum counts, next to the published 7,700 core-hours, which
-   include the GA runs (target: under 100 core-hours).
+   OFF->ON, dose-response, Acrobot, random-RNN control, and the 270 GA runs: CartPole,
+   Acrobot and non-stationary Acrobot, conditions A, B, C x 30, from one whole run of
+   each, or ``--ga-generations``) with the published stratum counts, next to the
+   published 7,700 core-hours, which include the GA runs (target: under 100 core-hours).
 3. Runs a real ``morphoplast sweep`` over pool samples of two sizes with two workers and
    prints the peak memory of each, which must not grow with the pool (rows stream to
    Parquet in parts; target under 2 GiB for the 50,000-network primary sweep).
@@ -82,7 +82,7 @@ PUBLISHED_CORE_HOURS = 7_700
 # the GA campaigns (spec section 7): per task (campaign preset) conditions A, B, C x 30
 # runs of 201 generations (the initial population and 200 bred ones)
 GA_RUNS, GA_GENERATIONS = 30, 201
-GA_TASKS = ("cartpole", "acrobot")
+GA_TASKS = ("cartpole", "acrobot", "acrobot_ns")  # the campaign presets the paper ran
 
 
 def pool_rows_of(records: list[dict]) -> list[dict]:
