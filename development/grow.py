@@ -408,7 +408,8 @@ def grow_axons_in_fixed_fields(
     first reset on it regrows the same path, so it connects again every P steps (P: the
     time between the two), to the same target with the same weight, and ends where
     ``(steps left) mod P`` more steps take it. The events are then written in the
-    order the steps would append them: by step, and by cell within a step.
+    order the steps would append them: by step, and by cell within a step (so the work
+    is in proportion to the events, which the steps would write all the same).
     Returns the (maybe regrown) event buffers."""
     n_cells = counters[0]
     # per cell: step (1-based) and target of up to two simulated connections; after the
@@ -448,24 +449,27 @@ def grow_axons_in_fixed_fields(
                     axon, axon_len, on_axon_mark
                 )  # fmt: skip
             break
+    # the events keyed by (step, cell): one per cell and step at most, so the keys differ
+    keys = np.empty(total, np.int64)
+    targets = np.empty(total, np.int64)
+    m = 0
+    for cell in range(1, n_cells):
+        if first_step[cell] > 0:
+            keys[m], targets[m] = first_step[cell] * n_cells + cell, first_target[cell]
+            m += 1
+        if second_step[cell] > 0:
+            for j in range(repeats[cell] + 1):
+                keys[m] = (second_step[cell] + j * period[cell]) * n_cells + cell
+                targets[m] = second_target[cell]
+                m += 1
     events_src, events_tgt, events_w = with_event_room(
         events_src, events_tgt, events_w, counters[1], total
     )
     k = counters[1]
-    for t in range(1, n_steps + 1):
-        for cell in range(1, n_cells):
-            if t == first_step[cell]:
-                target = first_target[cell]
-            elif t == second_step[cell] or (
-                t > second_step[cell] > 0
-                and (t - second_step[cell]) % period[cell] == 0
-                and (t - second_step[cell]) // period[cell] <= repeats[cell]
-            ):
-                target = second_target[cell]
-            else:
-                continue
-            write_event(k, cell, target, Mw, position, events_src, events_tgt, events_w)
-            k += 1
+    for i in np.argsort(keys):
+        write_event(k, keys[i] % n_cells, targets[i], Mw, position, events_src, events_tgt,
+                    events_w)  # fmt: skip
+        k += 1
     counters[1] = k
     return events_src, events_tgt, events_w
 
