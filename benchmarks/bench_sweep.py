@@ -155,8 +155,8 @@ def main() -> None:
     for s in ("low_mid", "high_mid", "near_perfect", "perfect"):
         group = [r for r in cartpole if r["stratum"] == s]
         take = rng.choice(len(group), size=min(args.per_stratum, len(group)), replace=False)
-        by_stratum[s] = pool_rows_of([group[i] for i in sorted(take)])
-        controls[s] = control_rows([group[i] for i in sorted(take)])
+        sample = [group[i] for i in sorted(take)]
+        by_stratum[s], controls[s] = pool_rows_of(sample), control_rows(sample)
     weak_rows = [
         r
         for r in genome_chunk(
