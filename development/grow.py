@@ -135,6 +135,10 @@ _ARRAY_FIELDS = (
 
 
 # -- kernels ------------------------------------------------------------------------------
+# The kernels that allocate nothing are compiled without the runtime's reference counting
+# (``_nrt=False``): otherwise a compiled function increments and decrements, atomically,
+# the count of every array it receives or slices, on every call. In the per-axon calls
+# that was 70% of development's time.
 @numba.njit(inline="always", cache=True)
 def wrap(i, n):
     """``i % n`` for -1 <= i <= n (a grid neighbour's index), without an integer division."""
@@ -145,7 +149,7 @@ def wrap(i, n):
     return i
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def secrete(M, progenitor, neuron, progenitor_rates, neuron_rates):
     n, X, Y = M.shape
     for k in range(n):
@@ -156,7 +160,7 @@ def secrete(M, progenitor, neuron, progenitor_rates, neuron_rates):
                 M[k, x, y] = min(1.0, M[k, x, y] + (a + b))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def inhibit(M, inhibition):
     n, X, Y = M.shape
     for i in range(n):
@@ -185,7 +189,7 @@ def _stencil(k, f0, f1, f2, c0, y, c2):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def convolve_wrap(field, kernel, out):
     """``scipy.signal.convolve2d(field, kernel, mode="same", boundary="wrap")``, same sum order."""
     X, Y = field.shape
@@ -201,7 +205,7 @@ def convolve_wrap(field, kernel, out):
             o[Y - 1] = _stencil(k, f0, f1, f2, 0, Y - 1, Y - 2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def diffuse(M, kernels, rate, scratch):
     n, X, Y = M.shape
     keep = 1.0 - rate
@@ -212,7 +216,7 @@ def diffuse(M, kernels, rate, scratch):
                 M[k, x, y] = keep * M[k, x, y] + rate * scratch[x, y]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def divide(division, threshold, progenitor, neuron, position, counters, chosen):
     """chosen: int64[X * Y, 2] scratch. The grid is read before any cell is placed (the
     first loop only chooses), so "occupied" is the state at the start of the step."""
@@ -244,7 +248,7 @@ def divide(division, threshold, progenitor, neuron, position, counters, chosen):
             counters[0] = cell + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len):
     X, Y = differentiation.shape
     for x in range(X):
@@ -258,7 +262,7 @@ def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len
                 axon_len[cell] = 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def connection_weight(Mw, sx, sy, tx, ty):
     """max(0.01, Mw/(1+d)) for a source at (sx, sy) and a target at (tx, ty), replaced by
     max(0.01, Mw/S) when the target's neighbourhood sum S > 0."""
@@ -290,7 +294,7 @@ def with_event_room(events_src, events_tgt, events_w, used, room):
     return src, tgt, w
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def axon_step(
     cell,
     guidance,
@@ -351,7 +355,7 @@ def write_event(k, cell, target, Mw, position, events_src, events_tgt, events_w)
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def grow_axons(
     guidance,
     connect,
@@ -408,8 +412,9 @@ def grow_axons_in_fixed_fields(
     first reset on it regrows the same path, so it connects again every P steps (P: the
     time between the two), to the same target with the same weight, and ends where
     ``(steps left) mod P`` more steps take it. The events are then written in the
-    order the steps would append them: by step, and by cell within a step (so the work
-    is in proportion to the events, which the steps would write all the same).
+    order the steps would append them: by step, and by cell within a step (a counting
+    sort on the step, so the work is in proportion to the events, which the steps would
+    write all the same).
     Returns the (maybe regrown) event buffers."""
     n_cells = counters[0]
     # per cell: step (1-based) and target of up to two simulated connections; after the
@@ -449,32 +454,42 @@ def grow_axons_in_fixed_fields(
                     axon, axon_len, on_axon_mark
                 )  # fmt: skip
             break
-    # the events keyed by (step, cell): one per cell and step at most, so the keys differ
-    keys = np.empty(total, np.int64)
-    targets = np.empty(total, np.int64)
-    m = 0
+    # the events in the order the steps would append them: by step, and by cell within a
+    # step. A counting sort on the step (the cells are visited in ascending order, and a
+    # cell has one event per step at most); a series has one weight, the fields are fixed.
+    slot = np.zeros(n_steps + 2, np.int64)  # becomes: where step t's next event goes
     for cell in range(1, n_cells):
         if first_step[cell] > 0:
-            keys[m], targets[m] = first_step[cell] * n_cells + cell, first_target[cell]
-            m += 1
-        if second_step[cell] > 0:
-            for j in range(repeats[cell] + 1):
-                keys[m] = (second_step[cell] + j * period[cell]) * n_cells + cell
-                targets[m] = second_target[cell]
-                m += 1
+            slot[first_step[cell] + 1] += 1
+        for j in range(repeats[cell] + 1 if second_step[cell] > 0 else 0):
+            slot[second_step[cell] + j * period[cell] + 1] += 1
+    slot[0] = counters[1]
+    for t in range(n_steps + 1):
+        slot[t + 1] += slot[t]
     events_src, events_tgt, events_w = with_event_room(
         events_src, events_tgt, events_w, counters[1], total
     )
-    k = counters[1]
-    for i in np.argsort(keys):
-        write_event(k, keys[i] % n_cells, targets[i], Mw, position, events_src, events_tgt,
-                    events_w)  # fmt: skip
-        k += 1
-    counters[1] = k
+    for cell in range(1, n_cells):
+        t = first_step[cell]
+        if t > 0:
+            write_event(slot[t], cell, first_target[cell], Mw, position, events_src,
+                        events_tgt, events_w)  # fmt: skip
+            slot[t] += 1
+        t = second_step[cell]
+        if t > 0:
+            k = slot[t]
+            write_event(k, cell, second_target[cell], Mw, position, events_src, events_tgt,
+                        events_w)  # fmt: skip
+            slot[t] += 1
+            for j in range(1, repeats[cell] + 1):  # its repeats, with its weight
+                m = slot[t + j * period[cell]]
+                events_src[m], events_tgt[m], events_w[m] = cell, second_target[cell], events_w[k]
+                slot[t + j * period[cell]] += 1
+    counters[1] += total
     return events_src, events_tgt, events_w
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def same_bits(a, b):
     """Whether two C-contiguous arrays of one shape and 8-byte dtype hold the same bits."""
     x = a.reshape(-1).view(np.uint64)
