@@ -52,7 +52,7 @@ from .controller import (
     lanes_row_flags,
     matvec_tanh,
 )
-from .controller.intrinsics import _JIT, _LANE_SHIFT, _bits_f32, _f32_bits
+from .controller.intrinsics import _JIT, _LANE_SHIFT, _LEAF_JIT, _bits_f32, _f32_bits
 
 F32 = np.float32
 
@@ -212,7 +212,7 @@ def rollout_points_scalar(
 # beyond them compute on stale data that nothing reads.
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_LEAF_JIT)
 def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_steps, trace):
     """T thinking iterations of one block (X -> Y -> X ...), with the trace if asked.
 
@@ -247,7 +247,7 @@ def commit_update(p, p_new, w, on):
     return p_kept, w_new, _bits_f32(_f32_bits(abs(delta)) & on)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_LEAF_JIT)
 def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd):
     """The rule on every (edge, lane) of a block (lanes innermost, so LLVM vectorises it;
     ETA, LAM, UPD hold one value per slot, from q0), then the per-lane sum of |delta| over

@@ -22,6 +22,10 @@ from numba.extending import intrinsic
 
 F32 = np.float32
 _JIT = {"cache": True, "error_model": "numpy"}  # every controller kernel's numba options
+# ... and of the kernels that allocate nothing, called per step: without the runtime's
+# reference counting, which would otherwise increment and decrement, atomically, the
+# count of every array such a call receives or slices
+_LEAF_JIT = _JIT | {"_nrt": False}
 
 
 # --------------------------------------------------------------------------

@@ -22,6 +22,7 @@ from .blas import N_LANES
 from .intrinsics import (
     _JIT,
     _LANE_SHIFT,
+    _LEAF_JIT,
     _VD,
     _VF,
     _VI,
@@ -500,7 +501,7 @@ def aligned_zeros(n, dtype):
     return buf[start : start + n]
 
 
-@njit(**_JIT)
+@njit(**_LEAF_JIT)
 def lanes_row_flags(X, xo, n_rows, F, fo):
     """F[fo + r] = magnitude flags (1 TINY, 2 VERY_TINY, 4 SUBNORMAL) of row r of X, r < n_rows."""
     for r in range(n_rows):
@@ -580,7 +581,7 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     _tanh_computed_rows(ops, k, meta, Y, yo, FY, fo)  # the computed rows' list follows the tail
 
 
-@njit(**_JIT)  # not inlined, like _tanh_listed_rows
+@njit(**_LEAF_JIT)  # not inlined, like _tanh_listed_rows
 def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo):
     """``lanes_iteration`` by the rows program: each computed row's sum in registers
     (``lanes_row_sum``), then their tanh (the same bits as the instruction sections:
@@ -609,7 +610,7 @@ def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
             _finish_lanes(Y, o, mask & SUSPECTS)
 
 
-@njit(**_JIT)  # not inlined: two inlined tanh loops in one kernel slowed it by up to 35%
+@njit(**_LEAF_JIT)  # not inlined: two inlined tanh loops in one kernel slowed it by up to 35%
 def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
     """``lanes_iteration``'s tanh of the rows ops[k : k + count] (offsets)."""
     for i in range(count):
