@@ -22,6 +22,8 @@ variant: null               # gravity_2x | heavy_pole | link2_mass_2x
 switch_steps: null          # list; null = the variant's default; several = dose-response
 protocol: always            # always | off_on
 rule: hebbian_decay
+weight_changes: true        # false: rewards and lengths only (the |dw| columns NaN): the same
+                            # episodes, only the neurons that reach an output run
 chunk: 50                   # networks per Parquet part (the unit of resume)
 out: outputs/sweeps/${name}
 analyze: true               # analyse when done (morphoplast analyze)

@@ -49,6 +49,9 @@ class SweepSpec:
     protocol: str
     rule: str
     params: tuple[tuple[str, tuple[float, ...]], ...] = ()  # the rule's named grid axes
+    # False: rewards and lengths only, the |delta w| columns NaN (``evaluate``'s
+    # weight_changes; the same episodes, the kernels running only what reaches an output)
+    weight_changes: bool = True
 
     def __post_init__(self) -> None:
         task_spec(self.task)
@@ -66,6 +69,8 @@ class SweepSpec:
             raise ValueError(f"grid.decay values must lie in [0, 1], got {list(self.decays)}")
         if not self.seeds:
             raise ValueError("seeds must list at least one reset seed")
+        if not isinstance(self.weight_changes, bool):
+            raise ValueError(f"weight_changes must be true or false, got {self.weight_changes!r}")
         if self.protocol == "off_on" and self.variant is None:
             raise ValueError("protocol off_on needs a variant (plasticity starts at the switch)")
         if self.variant is not None and not isinstance(self.variant, str):
@@ -93,9 +98,12 @@ class SweepSpec:
         return n
 
     def settings(self) -> dict[str, Any]:
-        """The manifest's settings (no ``params`` key for a published-rule-only grid, so
-        the fingerprints of existing sweeps do not change)."""
+        """The manifest's settings (no ``params`` key for a published-rule-only grid, and no
+        ``weight_changes`` key when they are computed, so the fingerprints of existing
+        sweeps do not change)."""
         out = asdict(self)
+        if self.weight_changes:
+            del out["weight_changes"]
         if not self.params:
             del out["params"]
         else:
@@ -131,7 +139,7 @@ def network_rows(spec: SweepSpec, pool_rows: list[dict[str, Any]]) -> list[dict[
     for pool_row in pool_rows:
         net = network_of(pool_row, spec.task)
         for switch, step in steps.items():
-            ev = evaluate(net, episodes[switch], with_base)
+            ev = evaluate(net, episodes[switch], with_base, weight_changes=spec.weight_changes)
             for i in range(1, len(with_base)):
                 rows.append({
                     "network_id": int(pool_row["network_id"]),
@@ -200,6 +208,7 @@ def sweep_spec(cfg: DictConfig) -> SweepSpec:
         cfg.protocol,
         cfg.rule,
         grid_params(cfg),
+        cfg.get("weight_changes", True),
     )
 
 

@@ -231,9 +231,28 @@ def test_sweep_kill_and_resume_gives_the_same_rows(pool_dir, tmp_path):
     pd.testing.assert_frame_equal(_sweep_rows(victim / "sweep"), _sweep_rows(ref / "sweep"))
 
 
+def test_rewards_only_sweep_has_the_same_episodes_and_no_weight_changes(pool_dir, tmp_path):
+    """weight_changes=false (the Acrobot studies): every reward, length and baseline as with
+    the |dw| sums, those NaN; the analysis still runs, and the sweep is another sweep."""
+    full, fast = tmp_path / "full", tmp_path / "fast"
+    extra = ("variant=gravity_2x", "switch_steps=[100]")
+    assert main(sweep_args(pool_dir, full, *extra, "analyze=false")) == 0
+    assert main(sweep_args(pool_dir, fast, *extra, "weight_changes=false",
+                           f"analysis_out={fast / 'analysis'}")) == 0  # fmt: skip
+    dw = ["mean_abs_dw", "phase1_mean_abs_dw", "phase2_mean_abs_dw"]
+    a, b = _sweep_rows(full / "sweep"), _sweep_rows(fast / "sweep")
+    pd.testing.assert_frame_equal(a.drop(columns=dw), b.drop(columns=dw))
+    assert any(max(v) > 0 for v in a.mean_abs_dw)
+    assert all(np.isnan(v).all() for col in dw for v in b[col])
+    assert "Oracle" in (fast / "analysis" / "report.md").read_text()
+    manifests = [json.loads((d / "sweep" / "_manifest.json").read_text()) for d in (full, fast)]
+    assert manifests[0]["fingerprint"] != manifests[1]["fingerprint"]
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [
+        ("weight_changes=maybe", "weight_changes must be true or false, got 'maybe'"),
         ("grid.eta=[]", "grid.eta must list at least one value"),
         ("grid.decay=[0.1,0.1]", "grid.decay repeats a value"),
         ("grid.decay=[2.0]", "grid.decay values must lie in [0, 1]"),

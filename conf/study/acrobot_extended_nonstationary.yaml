@@ -10,3 +10,4 @@ grid:
   decay: [0.0, 1.0e-4, 1.0e-3, 5.0e-3, 0.01, 0.02, 0.05, 0.1]
 variant: link2_mass_2x
 switch_steps: [50]
+weight_changes: false  # the paper's Acrobot findings use rewards and lengths only: no |dw|, about 3x faster

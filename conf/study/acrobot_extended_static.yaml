@@ -9,3 +9,4 @@ grid:
         5.0e-5, 0.0001, 0.0003, 0.0005, 0.0007, 0.001, 0.002, 0.003, 0.005, 0.007, 0.01, 0.02, 0.03, 0.05, 0.1]
   decay: [0.0, 1.0e-4, 1.0e-3, 5.0e-3, 0.01, 0.02, 0.05, 0.1]
 
+weight_changes: false  # the paper's Acrobot findings use rewards and lengths only: no |dw|, about 3x faster

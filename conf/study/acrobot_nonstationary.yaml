@@ -9,3 +9,4 @@ grid:
   decay: [0.0, 0.01]
 variant: link2_mass_2x
 switch_steps: [50]
+weight_changes: false  # the paper's Acrobot findings use rewards and lengths only: no |dw|, about 3x faster
