@@ -42,6 +42,9 @@ from morphoplast.runs.sweep import sweep_spec  # noqa: E402
 
 SEEDS = tuple(range(42, 62))
 PUBLISHED_SECONDS_PER_EVALUATION = 2 * 1.5  # CartPole, competent 100 neurons, baseline again
+# issue 14's own measurement of the reference on this measure (2.30 s per network x point,
+# beside the project then at 20.2 ms: 114x), against which its 300x target is set
+REFERENCE_SECONDS_PER_EVALUATION = 2.30
 # the grids of the primary CartPole and the static Acrobot sweeps (conf/study/)
 GRIDS = {
     task: sweep_spec(compose("sweep", [f"study={study}"])).points()
@@ -109,8 +112,11 @@ def main() -> None:
               f"{per_second:.1f} evaluations/s per core, {step_rate:,.0f} env steps/s")  # fmt: skip
         if task == "cartpole":
             speedup = per_second * PUBLISHED_SECONDS_PER_EVALUATION
+            measured = per_second * REFERENCE_SECONDS_PER_EVALUATION
             print(f"  published code: {1 / PUBLISHED_SECONDS_PER_EVALUATION:.2f} evaluations/s"
-                  f" per core -> {speedup:.0f}x (target 50x)")  # fmt: skip
+                  f" per core (2 x 1.5 s) -> {speedup:.0f}x (issue 3's target 50x); the "
+                  f"reference as issue 14 measured it, {REFERENCE_SECONDS_PER_EVALUATION} s: "
+                  f"{measured:.0f}x (target 300x; its machine, not this one)")  # fmt: skip
         fitness_seconds = run(nets, episodes, grid, "compiled", weight_changes=False)[0]
         kept = np.mean([rows_reaching(n.n_neurons, n.post, n.pre, n.outputs)[n.post].mean()
                         for n in nets])  # fmt: skip

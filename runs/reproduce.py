@@ -43,7 +43,7 @@ DEFAULT_RATES = {
     "cartpole_point_pool": 1 / 650,  # one network x grid point (20 episodes), pool mix
     "cartpole_point_control": 1 / 800,  # the same for the random-RNN control (mostly weak)
     "cartpole_point_nonweak": 1 / 60,  # the same for non-weak networks (longer episodes)
-    "acrobot_point": 1 / 30,  # the 22- and 248-point grids, static and non-stationary
+    "acrobot_point": 1 / 25,  # the 22- and 248-point grids, static and non-stationary
     # (rewards only, as the Acrobot studies run: weight_changes false)
     "cartpole_ga_run": 40.0,  # one 50 x 201 GA run, core-seconds (conditions A, B, C)
     "acrobot_ga_run": 130.0,
