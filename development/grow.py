@@ -267,9 +267,16 @@ def connection_weight(Mw, sx, sy, tx, ty):
     """max(0.01, Mw/(1+d)) for a source at (sx, sy) and a target at (tx, ty), replaced by
     max(0.01, Mw/S) when the target's neighbourhood sum S > 0."""
     X, Y = Mw.shape
-    s = 0.0
-    for d in range(8):
-        s += Mw[wrap(tx + _NEIGHBOURS[d, 0], X), wrap(ty + _NEIGHBOURS[d, 1], Y)]
+    xm, xp, ym, yp = wrap(tx - 1, X), wrap(tx + 1, X), wrap(ty - 1, Y), wrap(ty + 1, Y)
+    s = 0.0  # the 8 neighbours summed in NEIGHBOURS order
+    s += Mw[xm, ty]
+    s += Mw[xp, ty]
+    s += Mw[tx, ym]
+    s += Mw[tx, yp]
+    s += Mw[xm, ym]
+    s += Mw[xm, yp]
+    s += Mw[xp, ym]
+    s += Mw[xp, yp]
     if s > 0.0:  # (the usual case: the distance form is then not needed)
         return max(0.01, Mw[tx, ty] / s)
     dx = sx - tx
