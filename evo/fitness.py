@@ -6,7 +6,9 @@ Dask cluster); a worker needs nothing but this module.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import hashlib
+from collections import OrderedDict
+from dataclasses import asdict, dataclass, fields
 from functools import cache
 from typing import Any
 
@@ -45,12 +47,53 @@ FAILED = {"fitness": 0.0, "mean_reward": None, "n_neurons": 0, "n_edges": 0, "ev
 """The result of an individual that cannot be evaluated (e.g. over the development limits)."""
 
 
+# Fitness is a pure function of (task, network, plasticity point), and a GA meets the same
+# network again and again: a mutation often leaves the developed network as it was (in the
+# first 40 generations of a run, 62% of condition A's Acrobot evaluations and 56% of
+# CartPole's were of a network evaluated before; 16% under condition C, whose eta and
+# lambda mutate). So each process remembers its last results by those inputs' bits. The GA
+# and its own cache (by genome) see nothing of it: only the evaluator's work is skipped.
+MEMO_SIZE = 4096
+_memo: OrderedDict[bytes, dict[str, Any]] = OrderedDict()
+
+
+def _memo_key(task: FitnessTask, net, eta: float, decay: float, params: dict | None) -> bytes:
+    """A digest of everything the result depends on: the task, every field of the network
+    record (arrays by dtype, shape and bytes) and the point's values as float64 bits."""
+    h = hashlib.blake2b(repr(task).encode(), digest_size=20)
+    for f in fields(net):
+        value = getattr(net, f.name)
+        if isinstance(value, np.ndarray):
+            value = np.ascontiguousarray(value)
+            h.update(f"{f.name} {value.dtype.str} {value.shape}".encode())
+            h.update(value.tobytes())
+        else:
+            h.update(f"{f.name} {value!r}".encode())
+    point = [("eta", eta), ("decay", decay), *sorted((params or {}).items())]
+    for name, value in point:
+        h.update(name.encode())
+        h.update(np.asarray(value, dtype=np.float64).tobytes())
+    return h.digest()
+
+
 def network_fitness(
     task: FitnessTask, net, eta: float, decay: float, params: dict | None = None
 ) -> dict[str, Any]:
     """{"fitness", "mean_reward", "n_neurons", "n_edges", "evaluated"} of a network record
     at one plasticity point (eta, lambda and the rule's named parameters ``params``, the
     rule's defaults for the others), whatever encoding produced it."""
+    key = _memo_key(task, net, eta, decay, params)
+    if key in _memo:
+        _memo.move_to_end(key)
+        return dict(_memo[key])
+    result = _evaluated_fitness(task, net, eta, decay, params)
+    _memo[key] = dict(result)
+    if len(_memo) > MEMO_SIZE:
+        _memo.popitem(last=False)
+    return result
+
+
+def _evaluated_fitness(task: FitnessTask, net, eta, decay, params) -> dict[str, Any]:
     ev = evaluate(net, task.episodes(), Points.one(eta, decay, params=params), weight_changes=False)
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {

@@ -155,6 +155,35 @@ def test_ga_individuals_evaluate_to_the_reference_fitness():
         assert ev.fitness(task)[0] == ga
 
 
+def test_a_network_met_again_is_not_evaluated_again(monkeypatch):
+    """The fitness memo: the same network (developed anew from the same genome) at the same
+    point gives the same result without an evaluation; another weight bit, another point or
+    another task is evaluated."""
+    import morphoplast.evo.fitness as F
+
+    r = load_golden("ga_individuals")[0]
+    genome = Genome.from_dict(r["genome"])
+    dims = (4, 2) if r["task"] == "cartpole" else (6, 3)
+    task = FitnessTask("cartpole" if r["task"] == "cartpole" else "acrobot", tuple(r["seeds"]))
+    calls = []
+    evaluated = F._evaluated_fitness
+    monkeypatch.setattr(F, "_memo", type(F._memo)())
+    monkeypatch.setattr(F, "_evaluated_fitness", lambda *a: calls.append(a) or evaluated(*a))
+    first = F.network_fitness(task, grow_network(genome, *dims), r["eta"], r["decay"])
+    again = F.network_fitness(task, grow_network(genome, *dims), r["eta"], r["decay"])
+    assert again == first and len(calls) == 1
+    again["fitness"] = -1.0  # a caller's copy: the memo keeps its own
+    assert F.network_fitness(task, grow_network(genome, *dims), r["eta"], r["decay"]) == first
+    net = grow_network(genome, *dims)
+    weight = net.weight.copy()
+    weight[0] = np.nextafter(weight[0], np.inf)
+    other = Network(**{f: getattr(net, f) for f in net.__dataclass_fields__} | {"weight": weight})
+    F.network_fitness(task, other, r["eta"], r["decay"])
+    F.network_fitness(task, net, r["eta"], np.nextafter(r["decay"], 1.0))
+    F.network_fitness(FitnessTask(task.task, task.seeds[:2]), net, r["eta"], r["decay"])
+    assert len(calls) == 4
+
+
 def _rewards_only_cases():
     """Golden networks with a part that cannot reach the outputs, and plastic points of
     every kind (always-on, OFF->ON, a physics switch)."""
