@@ -45,8 +45,8 @@ DEFAULT_RATES = {
     "cartpole_point_nonweak": 1 / 60,  # the same for non-weak networks (longer episodes)
     "acrobot_point": 1 / 25,  # the 22- and 248-point grids, static and non-stationary
     # (rewards only, as the Acrobot studies run: weight_changes false)
-    "cartpole_ga_run": 40.0,  # one 50 x 201 GA run, core-seconds (conditions A, B, C)
-    "acrobot_ga_run": 130.0,
+    "cartpole_ga_run": 20.0,  # one 50 x 201 GA run, core-seconds (conditions A, B, C)
+    "acrobot_ga_run": 80.0,
 }
 # published non-weak networks per CartPole valid network / per Acrobot sampled genome
 NONWEAK_FRACTION = {"cartpole": 2_362 / 50_000, "acrobot": 513 / 5_000}
