@@ -115,8 +115,8 @@ class Network:
 
 def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:
     """Longest finite shortest-path length (in edges) over ordered pairs; 0 with no edges.
-    (A breadth-first search from every neuron; scipy's csgraph gives the same, but costs
-    0.3 s of import in every command.)"""
+    (A breadth-first search from every neuron, 64 at a time; scipy's csgraph gives the
+    same, but costs 0.3 s of import in every command.)"""
     if pre.size == 0:
         return 0
     pre = np.asarray(pre, dtype=np.int64)
@@ -128,25 +128,39 @@ def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:
 
 @numba.njit(cache=True)
 def _bfs_diameter(n, starts, targets):
-    """max over sources of the BFS depth (CSR adjacency: targets[starts[i]:starts[i+1]])."""
-    depth = np.empty(n, dtype=np.int64)
-    queue = np.empty(n, dtype=np.int64)
+    """max over sources of the BFS depth (CSR adjacency: targets[starts[i]:starts[i+1]]).
+    The BFSs of 64 sources run at once, one bit each: ``reached[v]`` holds the sources
+    that have reached v, ``frontier[v]`` those that reached it at the current depth; the
+    deepest depth at which any source reaches a new neuron is the diameter."""
+    reached = np.zeros(n, dtype=np.uint64)
+    frontier = np.zeros(n, dtype=np.uint64)
+    arrived = np.zeros(n, dtype=np.uint64)
     longest = 0
-    for source in range(n):
-        depth[:] = -1
-        depth[source] = 0
-        queue[0] = source
-        head, tail = 0, 1
-        while head < tail:
-            v = queue[head]
-            head += 1
-            for k in range(starts[v], starts[v + 1]):
-                u = targets[k]
-                if depth[u] < 0:
-                    depth[u] = depth[v] + 1
-                    longest = max(longest, depth[u])
-                    queue[tail] = u
-                    tail += 1
+    for first in range(0, n, 64):
+        reached[:] = 0
+        frontier[:] = 0
+        for j in range(min(64, n - first)):
+            bit = np.uint64(1) << np.uint64(j)
+            reached[first + j] = bit
+            frontier[first + j] = bit
+        depth = 0
+        while True:
+            arrived[:] = 0
+            for v in range(n):
+                bits = frontier[v]
+                if bits:
+                    for k in range(starts[v], starts[v + 1]):
+                        arrived[targets[k]] |= bits
+            any_new = False
+            for v in range(n):
+                new = arrived[v] & ~reached[v]
+                reached[v] |= new
+                frontier[v] = new
+                any_new = any_new or new != 0
+            if not any_new:
+                break
+            depth += 1
+        longest = max(longest, depth)
     return longest
 
 

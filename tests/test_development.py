@@ -150,14 +150,15 @@ def test_tiny_grids_develop_without_error():
 
 def test_hop_diameter_equals_scipys_shortest_paths():
     """The BFS diameter (no scipy import in the commands) against csgraph's unweighted
-    Dijkstra on random directed graphs with self-loops, repeats and unreachable pairs."""
+    Dijkstra on random directed graphs with self-loops, repeats and unreachable pairs, of
+    up to 300 neurons."""
     from morphoplast.development.network import hop_diameter
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import shortest_path
 
     rng = np.random.default_rng(0)
-    for _ in range(2000):
-        n = int(rng.integers(1, 60))
+    for i in range(2000):
+        n = int(rng.integers(1, 60 if i % 2 else 300))  # one or several 64-source batches
         pre, post = rng.integers(0, n, (2, int(rng.integers(0, 3 * n))))
         if pre.size == 0:
             assert hop_diameter(n, pre, post) == 0
