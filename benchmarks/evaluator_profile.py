@@ -76,9 +76,9 @@ def _time_think(ops, meta, edges, W, X, Y, FX, FY, H, T, trace, reps):
 
 
 @numba.njit(cache=True)
-def _time_update(W, P, H, w0, ETA, LAM, UPD, n_edges, change, absd, reps):
+def _time_update(W, P, H, w0, ETA, LAM, UPD, n_edges, change, absd, factors, reps):
     for _ in range(reps):
-        _update_block(None, W, 0, P, H, w0, ETA, LAM, UPD, 0, 0, n_edges, change, absd)
+        _update_block(None, W, 0, P, H, w0, ETA, LAM, UPD, 0, 0, n_edges, change, absd, factors)
     return P[0]
 
 
@@ -180,7 +180,8 @@ def breakdown(net, episodes, points) -> dict:
     Hs = (rng.normal(0, 0.5, eb)).astype(F32)
     update = _cpu(
         _time_update, W.copy(), P, Hs, w0, np.full(LANES, 0.01), np.full(LANES, 0.01),
-        np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32), reps_arg=reps,
+        np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32),
+        aligned_zeros(2 * LANES, F32), reps_arg=reps,
     )  # fmt: skip
     spec = episodes.spec
     states0, obs0 = episodes.starts

@@ -14,6 +14,8 @@ switch_step: null   # null: the variant's default (CartPole 200, Acrobot 50)
 protocol: always
 weight_changes: true     # false: rewards and lengths only, the |dw| fields null; the kernels
                          # then run only the neurons that reach an output (GA fitness does)
+backend: compiled        # compiled: the reference's bits; fast: opt-in, faster, not the
+                         # reference's bits (agreement: benchmarks/bench_fast.py)
 rule: hebbian_decay      # hebbian_decay | abcd | oja | morphogen_signed | modulated
 params:                  # the rule's named parameters, each a list (grid axis); null: default
   A: null                # abcd: p <- (1-lambda) p + eta (A h + B a + C b + D T)

@@ -24,6 +24,8 @@ protocol: always            # always | off_on
 rule: hebbian_decay
 weight_changes: true        # false: rewards and lengths only (the |dw| columns NaN): the same
                             # episodes, only the neurons that reach an output run
+backend: compiled           # compiled: the reference's bits; fast: opt-in, faster, not the
+                            # reference's bits (agreement: benchmarks/bench_fast.py)
 chunk: 50                   # networks per Parquet part (the unit of resume)
 out: outputs/sweeps/${name}
 analyze: true               # analyse when done (morphoplast analyze)

@@ -32,7 +32,7 @@ from ..plasticity.rules import (
     runnable_rule,
 )
 from . import rollout as R
-from .controller import prepare_lanes, prepare_matvec, restrict_plan, rows_reaching
+from .controller import prepare_fast, prepare_lanes, prepare_matvec, restrict_plan, rows_reaching
 
 DEFAULT_SEEDS = tuple(range(42, 62))
 
@@ -336,9 +336,9 @@ def _evaluate_general(net, episodes, points, rule, values, backend) -> Evaluatio
     theta = np.array([defaults if k is None else k[3] for k in unique], dtype=np.float64)
     theta = theta.reshape(len(unique), len(names))
     tags = edge_tags(net, rule)
-    if backend == "scalar":
+    if backend in ("scalar", "fast"):
         raise ValueError(
-            f"rule {rule.name!r}: the 'scalar' backend runs the 5-argument rules only; use "
+            f"rule {rule.name!r}: the {backend!r} backend runs the 5-argument rules only; use "
             "'compiled' or 'gym'"
         )
     run = _run_general_compiled if backend == "compiled" else _run_general_gym
@@ -400,37 +400,50 @@ def _run_general_gym(net, episodes, rule, etas, decays, protocols, plastic, thet
     return stats
 
 
-def _run_compiled(net, episodes, etas, decays, protocols, plastic, lockstep=True, rows=None):
-    """rows: bool[N], the neurons to compute (``restrict_plan``); None: all."""
+def _run_compiled(net, episodes, etas, decays, protocols, plastic, form="lanes", rows=None):
+    """form: "lanes" (the lockstep kernel), "scalar" (one episode at a time) or "fast"
+    (the lockstep kernel on the fast form, ``controller.fast``); rows: bool[N], the
+    neurons to compute (``restrict_plan``); None: all."""
     spec = episodes.spec
-    plan = prepare_matvec(net.n_neurons, net.post, net.pre)
-    if rows is not None:
-        plan = restrict_plan(plan, rows)
-    w0 = np.ascontiguousarray(net.weight.astype(np.float32)[plan.edge_order])
+    if form == "fast":
+        prog = prepare_fast(net.n_neurons, net.post, net.pre, rows)
+        edge_order, network = prog.edge_order, (prog.meta, prog.ops, prog.edges)
+    else:
+        plan = prepare_matvec(net.n_neurons, net.post, net.pre)
+        if rows is not None:
+            plan = restrict_plan(plan, rows)
+        edge_order = plan.edge_order
+        if form == "lanes":
+            prog = prepare_lanes(plan, rows)
+            network = (prog.meta, prog.ops, prog.edges)
+        else:
+            network = (plan,)
+    w0 = np.ascontiguousarray(net.weight.astype(np.float32)[edge_order])
     states0, obs0 = episodes.starts
     params1, params2, switch = episodes.physics
     stats = np.zeros((etas.size, len(episodes.seeds), R.N_STATS))
     rule = get_rule(episodes.rule).kernel
     if rule is hebbian_decay:
         rule = None  # the published rule compiled in, so the kernel is cached on disk
-    if lockstep:
-        prog = prepare_lanes(plan, rows)
-        network = (prog.meta, prog.ops, prog.edges)
-        kernel = R.rollout_points
-    else:
-        network = (plan,)
-        kernel = R.rollout_points_scalar
     act_low, act_high = spec.bounds_arrays
-    kernel(
+    args = (
         rule, spec.code, *network, w0, net.inputs.astype(np.int64),
         net.outputs.astype(np.int64), net.thinking_steps, etas, decays, protocols, plastic,
         states0, obs0, params1, params2, switch, spec.max_steps, act_low, act_high, stats,
     )  # fmt: skip
+    if form == "scalar":
+        R.rollout_points_scalar(*args)
+    else:
+        R.rollout_points(*args, form == "fast")
     return stats
 
 
 def _run_scalar(net, episodes, etas, decays, protocols, plastic, rows=None):
-    return _run_compiled(net, episodes, etas, decays, protocols, plastic, False, rows)
+    return _run_compiled(net, episodes, etas, decays, protocols, plastic, "scalar", rows)
+
+
+def _run_fast(net, episodes, etas, decays, protocols, plastic, rows=None):
+    return _run_compiled(net, episodes, etas, decays, protocols, plastic, "fast", rows)
 
 
 def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
@@ -451,5 +464,7 @@ def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
 
 
 # "compiled": the lockstep kernel; "scalar": the plain one-episode-at-a-time kernel it is
-# tested against; "gym": real gymnasium environments and the NumPy controller (the oracle)
-BACKENDS = {"compiled": _run_compiled, "scalar": _run_scalar, "gym": _run_gym}
+# tested against; "gym": real gymnasium environments and the NumPy controller (the oracle);
+# "fast": opt-in, the lockstep kernel on the fast form (``controller.fast``): faster, not
+# the reference's bits (its agreement with "compiled": benchmarks/bench_fast.py)
+BACKENDS = {"compiled": _run_compiled, "scalar": _run_scalar, "gym": _run_gym, "fast": _run_fast}

@@ -45,6 +45,7 @@ from ..plasticity.rules import OFF_ON
 from .controller import (
     LANES,
     aligned_zeros,
+    fast_iteration,
     fma_f32,
     lanes_column_sums,
     lanes_iteration,
@@ -235,6 +236,18 @@ def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_
         FX, FY = FY, FX
 
 
+@numba.njit(**_LEAF_JIT)
+def _think_block_fast(ops, meta, edges, W, wo, X, Y, xo, H, ho, thinking_steps, trace):
+    """``_think_block`` in the fast form (``controller.fast``, not the reference's bits):
+    ``fast_iteration``, which also adds each row's trace products right after its sum."""
+    n_edges = meta[1]
+    if trace:
+        H[ho : ho + n_edges * LANES] = 0.0
+    for _ in range(thinking_steps):
+        fast_iteration(ops, meta, W, wo, X, xo, Y, xo, H, ho, trace)
+        X, Y = Y, X
+
+
 @numba.njit(inline="always", **_JIT)
 def commit_update(p, p_new, w, on):
     """(p, w, |delta|) of one (edge, lane) after its rule gave ``p_new``: updated where
@@ -247,11 +260,23 @@ def commit_update(p, p_new, w, on):
     return p_kept, w_new, _bits_f32(_f32_bits(abs(delta)) & on)
 
 
+@numba.njit(inline="always", **_JIT)
+def _rule_value(rule, p, h, w0, eta, lam, decay32, eta32):
+    """``apply_rule``, the published rule (``rule=None``) from its two float32 factors
+    ``f32(1 - lam)`` and ``f32(eta)``, computed once per lane (the same bits as
+    ``hebbian_decay_fma``, in float32 only: so LLVM vectorises the loop 16 wide)."""
+    if rule is None:
+        return fma_f32(decay32, p, _NEG_ZERO) + fma_f32(eta32, h, _NEG_ZERO)
+    return rule(p, h, w0, eta, lam)
+
+
 @numba.njit(**_LEAF_JIT)
-def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd):
+def _update_block(
+    rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd, factors
+):
     """The rule on every (edge, lane) of a block (lanes innermost, so LLVM vectorises it;
     ETA, LAM, UPD hold one value per slot, from q0), then the per-lane sum of |delta| over
-    edges in plan order (the scalar kernel's order)."""
+    edges in plan order (the scalar kernel's order). factors: float32[2 LANES] scratch."""
     # Views of the block, indexed from 0 by loop counters: LLVM can then prove every index
     # non-negative (an offset argument plus a counter may be negative, so numba would wrap
     # it, a select per access that stops vectorisation).
@@ -262,15 +287,36 @@ def _update_block(rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change,
     l_eta = ETA[q0 : q0 + LANES]
     l_lam = LAM[q0 : q0 + LANES]
     l_upd = UPD[q0 : q0 + LANES]
+    decay32 = factors[:LANES]
+    eta32 = factors[LANES : 2 * LANES]
     lanes = l_upd.size  # LANES, unknown to LLVM: it vectorises the loop, not unrolls it
-    for k in range(n_edges):
-        w0k = w0[k]
-        for j in range(lanes):
-            i = k * LANES + j
-            p = p_block[i]
-            p_new = apply_rule(rule, p, h_block[i], w0k, l_eta[j], l_lam[j])
-            on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
-            p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
+    all_on = True
+    for j in range(lanes):
+        decay32[j] = F32(1.0 - l_lam[j])
+        eta32[j] = F32(l_eta[j])
+        all_on = all_on and l_upd[j] != 0
+    if all_on:  # the common case, without the selects (which LLVM makes a masked store,
+        for k in range(n_edges):  # microcoded and slow on AMD cores)
+            w0k = w0[k]
+            for j in range(lanes):
+                i = k * LANES + j
+                p = p_block[i]
+                p_new = _rule_value(rule, p, h_block[i], w0k, l_eta[j], l_lam[j], decay32[j],
+                                    eta32[j])  # fmt: skip
+                delta = p_new - p
+                p_block[i] = p_new
+                w_block[i] = w_block[i] + delta
+                absd[i] = abs(delta)
+    else:
+        for k in range(n_edges):
+            w0k = w0[k]
+            for j in range(lanes):
+                i = k * LANES + j
+                p = p_block[i]
+                p_new = _rule_value(rule, p, h_block[i], w0k, l_eta[j], l_lam[j], decay32[j],
+                                    eta32[j])  # fmt: skip
+                on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
+                p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
     lanes_column_sums(change, absd, 0, n_edges)
 
 
@@ -304,9 +350,10 @@ def _move_lane(
 def _run_batch(
     rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, act_low,
-    act_high, stats
+    act_high, stats, fast
 ):
-    """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``."""
+    """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``.
+    fast: the network is a ``controller.fast`` program, else a ``prepare_lanes`` one."""
     n_seeds = states0.shape[0]
     n = meta[0]
     n_edges = meta[1]
@@ -334,6 +381,7 @@ def _run_batch(
     LAM = aligned_zeros(slots, np.float64)  # "updates now" flag
     UPD = aligned_zeros(slots, np.uint8)
     absd = aligned_zeros(EB, F32)
+    factors = aligned_zeros(2 * LANES, F32)
     change = np.zeros(LANES)
 
     ids = np.zeros(slots, dtype=np.int64)
@@ -371,10 +419,16 @@ def _run_batch(
             if trace:
                 for q in range(b * LANES, min((b + 1) * LANES, active)):
                     updates = updates or in_phase2 or not offon[q]
-            _think_block(
-                ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
-                thinking_steps, updates
-            )
+            if fast:
+                _think_block_fast(
+                    ops, meta, edges, W, b * WB, X, Y, b * XB, H, b * EB, thinking_steps,
+                    updates
+                )
+            else:
+                _think_block(
+                    ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
+                    thinking_steps, updates
+                )
         if thinking_steps % 2 == 1:
             X, Y = Y, X  # the final states are in Y
         params = params2 if in_phase2 else params1
@@ -400,7 +454,7 @@ def _run_batch(
                     continue
                 _update_block(
                     rule, W, b * WB, P, H, w0, ETA, LAM, UPD, b * EB, b * LANES, n_edges, change,
-                    absd
+                    absd, factors
                 )
                 for q in range(b * LANES, min((b + 1) * LANES, active)):
                     if in_phase2:
@@ -429,12 +483,13 @@ def _run_batch(
 def rollout_points(
     rule, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
     plastic_points, states0, obs0, params1, params2, switch_step, max_steps, act_low, act_high,
-    stats
+    stats, fast=False
 ):
     """Fill ``stats[point, episode, :]`` (see the module constants) for every pair.
 
-    meta, ops, edges: ``prepare_lanes`` of the network's plan; w0: float32 weights in plan
-    order. Plastic and frozen points run as two lockstep batches.
+    meta, ops, edges: ``prepare_lanes`` of the network's plan, w0: float32 weights in plan
+    order; or, with ``fast``, a ``controller.prepare_fast`` program and the weights in its
+    order (the opt-in fast backend). Plastic and frozen points run as two lockstep batches.
     """
     n_seeds = states0.shape[0]
     for plastic in (False, True):
@@ -454,7 +509,7 @@ def rollout_points(
         _run_batch(
             rule, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
             etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps,
-            act_low, act_high, stats
+            act_low, act_high, stats, fast
         )
 
 

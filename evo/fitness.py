@@ -16,7 +16,7 @@ import numpy as np
 
 from ..development import Genome, grow_network
 from ..development.grow import DevelopmentLimitError
-from ..evaluation.evaluator import Episodes, Points, evaluate
+from ..evaluation.evaluator import BACKENDS, Episodes, Points, evaluate
 from ..plasticity.rules import get_rule
 
 
@@ -29,6 +29,12 @@ class FitnessTask:
     variant: str | None = None
     switch_step: int | None = None
     rule: str = "hebbian_decay"
+    # the evaluator's backend: "compiled" (the reference's bits) or the opt-in "fast"
+    backend: str = "compiled"
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
 
     def episodes(self) -> Episodes:
         return _episodes(self)
@@ -94,7 +100,8 @@ def network_fitness(
 
 
 def _evaluated_fitness(task: FitnessTask, net, eta, decay, params) -> dict[str, Any]:
-    ev = evaluate(net, task.episodes(), Points.one(eta, decay, params=params), weight_changes=False)
+    points = Points.one(eta, decay, params=params)
+    ev = evaluate(net, task.episodes(), points, task.backend, weight_changes=False)
     mean = float(ev.rewards[0].mean()) if ev.evaluated else float("nan")
     return {
         "fitness": float(ev.fitness(task.task)[0]),

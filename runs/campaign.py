@@ -46,7 +46,10 @@ class RunSpec:
 
     @property
     def key(self) -> str:
-        return f"{self.campaign}/{self.condition.name}/{self.seed}"
+        """The MLflow run's identity (a resume finds the run by it); runs on the opt-in fast
+        backend are other runs than the exact ones, never resumed as each other."""
+        key = f"{self.campaign}/{self.condition.name}/{self.seed}"
+        return key if self.task.backend == "compiled" else f"{key}/{self.task.backend}"
 
     @property
     def name(self) -> str:
@@ -68,6 +71,8 @@ class RunSpec:
         flat |= {f"operators.{k}": v for k, v in asdict(self.operators).items()}
         flat |= {f"plasticity.{k}": v for k, v in asdict(self.condition).items() if k != "name"}
         flat["encoding"] = self.encoding
+        if self.task.backend != "compiled":  # absent for the exact one: the checkpoints'
+            flat["backend"] = self.task.backend  # context of earlier runs stays theirs
         for section, values in (self.encoding_settings or {}).items():
             if isinstance(values, dict):
                 flat |= {f"{section}.{k}": v for k, v in values.items()}
@@ -95,6 +100,7 @@ def campaign_specs(cfg: DictConfig) -> list[RunSpec]:
             cfg.task.variant,
             cfg.task.switch_step,
             cfg.task.rule,
+            cfg.get("backend", "compiled"),
         )
         fitness.episodes()  # unknown variant / rule / bad seeds fail here
         # the initial genomes' integer genes, by the genome's own rules and the

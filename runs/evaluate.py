@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from ..development import GenomeError
 from ..envs.tasks import task_spec
-from ..evaluation.evaluator import Episodes, Points, check_network_fits, evaluate
+from ..evaluation.evaluator import BACKENDS, Episodes, Points, check_network_fits, evaluate
 from ..fileio import atomic_write
 from .develop import grow, limits_of
 from .errors import UsageError
@@ -138,6 +138,9 @@ def evaluate_command(cfg: DictConfig) -> int:
     spec = task_spec(cfg.task)
     limits = limits_of(cfg)
     weight_changes = checked_flag(cfg, "weight_changes")
+    backend = cfg.get("backend", "compiled")
+    if backend not in BACKENDS:
+        raise UsageError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
     try:
         records = read_records(cfg.input)
     except InputError as exc:
@@ -151,7 +154,7 @@ def evaluate_command(cfg: DictConfig) -> int:
                 net = grow(genome, spec, limits)
                 check_network_fits(net, spec)  # too few outputs for the action space
                 line_episodes, line_points = line_settings(record, episodes, points, cfg.protocol)
-                ev = evaluate(net, line_episodes, line_points, weight_changes=weight_changes)
+                ev = evaluate(net, line_episodes, line_points, backend, weight_changes)
             except (GenomeError, ValueError, TypeError) as exc:
                 failures += 1
                 write_jsonl_line(out, error_record(line, exc))

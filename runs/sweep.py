@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..envs.physics import resolve_variant
 from ..envs.tasks import STRATA, task_spec
-from ..evaluation.evaluator import Episodes, Points, evaluate
+from ..evaluation.evaluator import BACKENDS, Episodes, Points, evaluate
 from ..evo.executors import make_executor
 from ..plasticity.rules import PROTOCOLS, get_rule
 from .errors import UsageError
@@ -52,6 +52,9 @@ class SweepSpec:
     # False: rewards and lengths only, the |delta w| columns NaN (``evaluate``'s
     # weight_changes; the same episodes, the kernels running only what reaches an output)
     weight_changes: bool = True
+    # the evaluator's backend: "compiled" (the reference's bits) or the opt-in "fast" (not
+    # the reference's bits, see evaluation.controller.fast); part of the sweep's identity
+    backend: str = "compiled"
 
     def __post_init__(self) -> None:
         task_spec(self.task)
@@ -71,6 +74,8 @@ class SweepSpec:
             raise ValueError("seeds must list at least one reset seed")
         if not isinstance(self.weight_changes, bool):
             raise ValueError(f"weight_changes must be true or false, got {self.weight_changes!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
         if self.protocol == "off_on" and self.variant is None:
             raise ValueError("protocol off_on needs a variant (plasticity starts at the switch)")
         if self.variant is not None and not isinstance(self.variant, str):
@@ -98,12 +103,14 @@ class SweepSpec:
         return n
 
     def settings(self) -> dict[str, Any]:
-        """The manifest's settings (no ``params`` key for a published-rule-only grid, and no
-        ``weight_changes`` key when they are computed, so the fingerprints of existing
-        sweeps do not change)."""
+        """The manifest's settings (no ``params`` key for a published-rule-only grid, no
+        ``weight_changes`` key when they are computed and no ``backend`` key for the exact
+        one, so the fingerprints of existing sweeps do not change)."""
         out = asdict(self)
         if self.weight_changes:
             del out["weight_changes"]
+        if self.backend == "compiled":
+            del out["backend"]
         if not self.params:
             del out["params"]
         else:
@@ -139,7 +146,9 @@ def network_rows(spec: SweepSpec, pool_rows: list[dict[str, Any]]) -> list[dict[
     for pool_row in pool_rows:
         net = network_of(pool_row, spec.task)
         for switch, step in steps.items():
-            ev = evaluate(net, episodes[switch], with_base, weight_changes=spec.weight_changes)
+            ev = evaluate(
+                net, episodes[switch], with_base, spec.backend, weight_changes=spec.weight_changes
+            )
             for i in range(1, len(with_base)):
                 rows.append({
                     "network_id": int(pool_row["network_id"]),
@@ -209,6 +218,7 @@ def sweep_spec(cfg: DictConfig) -> SweepSpec:
         cfg.rule,
         grid_params(cfg),
         cfg.get("weight_changes", True),
+        cfg.get("backend", "compiled"),
     )
 
 

@@ -255,6 +255,7 @@ def test_ga_is_a_function_of_its_seed(tmp_path, ga_setup):
         ("executor.kind=cloud", "unknown executor"),
         ("task.variant=moon", "unknown variant 'moon'"),
         ("operators.mutation=magic", "unknown mutation"),
+        ("backend=fastest", "unknown backend 'fastest'"),
     ],
 )
 def test_bad_config_fails_before_anything_runs(tmp_path, override, message):

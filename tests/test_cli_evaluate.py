@@ -110,6 +110,7 @@ def test_bad_lines_become_error_lines(tmp_path):
         (["protocol=sometimes"], "unknown protocol"),
         (["eta=[]"], "at least one eta"),
         (["weight_changes=maybe"], "weight_changes must be true or false, got 'maybe'"),
+        (["backend=fastest"], "unknown backend 'fastest'"),
     ],
 )
 def test_bad_settings_fail_before_work(tmp_path, args, message, capsys):

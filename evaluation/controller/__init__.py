@@ -56,6 +56,7 @@ The modules, each readable on its own:
 * ``blas``: where each term of ``W @ x`` lands inside OpenBLAS's ``sgemv_t``;
 * ``plan``: ``MatvecPlan``, ``prepare_matvec`` and the one-vector kernels;
 * ``lanes``: the lockstep form, ``prepare_lanes`` and the ``lanes_*`` operations;
+* ``fast``: the opt-in fast form (``backend="fast"``): not the reference's bits;
 * ``numpy_reference``: the NumPy references (``sgemv_t_numpy``, ``fma_f32_numpy``)
   and the checks of this machine's NumPy.
 """
@@ -63,6 +64,7 @@ The modules, each readable on its own:
 from __future__ import annotations
 
 from .blas import MAX_DENSE_N
+from .fast import FastProgram, fast_iteration, prepare_fast, tanh_fast
 from .intrinsics import LANES, fma_f32
 from .lanes import (
     LaneProgram,
@@ -105,6 +107,7 @@ __all__ = [
     "LANES",
     "MAX_DENSE_N",
     "REFERENCE_W_ORDER",
+    "FastProgram",
     "LaneProgram",
     "MatvecPlan",
     "NumpyMismatchError",
@@ -112,6 +115,7 @@ __all__ = [
     "blas_is_the_reference",
     "check_numpy_matches_reference",
     "dense_weights",
+    "fast_iteration",
     "fma_f32",
     "fma_f32_numpy",
     "lanes_column_sums",
@@ -129,11 +133,13 @@ __all__ = [
     "matvec_tanh",
     "matvec_tanh_numpy",
     "matvec_tanh_raw",
+    "prepare_fast",
     "prepare_lanes",
     "prepare_matvec",
     "restrict_plan",
     "rows_reaching",
     "sgemv_t_numpy",
+    "tanh_fast",
     "tanh_inplace",
     "tanh_numpy",
     "tanh_reference",
