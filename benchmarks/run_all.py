@@ -26,6 +26,7 @@ def main() -> int:
         "bench_envs.py",
         "bench_controller.py",
         "bench_evaluator.py",
+        "bench_fast.py",
         "bench_campaign.py",
         "bench_sweep.py",
         "bench_tasks.py",

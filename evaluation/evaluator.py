@@ -6,8 +6,9 @@ protocol, so they are run once and shared (the baseline costs one point, not one
 grid point). Backends: ``"compiled"`` (default) runs the lockstep kernel of
 :mod:`.rollout`; ``"scalar"`` its plain one-episode-at-a-time twin, which tests compare it
 with; ``"gym"`` the same episodes on the real gymnasium environments with the plain NumPy
-controller (the oracle; slow). A task without a numba twin (LunarLander) always runs on
-the gymnasium path.
+controller (the oracle; slow); ``"fast"``, opt-in, the lockstep kernel on the fast form
+of :mod:`.controller.fast` (faster on CartPole, not the reference's bits). A task without
+a numba twin (LunarLander) always runs on the gymnasium path.
 """
 
 from __future__ import annotations
