@@ -39,8 +39,27 @@ def test_tanh_fast_is_within_a_few_ulps_of_tanh():
     _tanh_fast_all(x, out)
     exact = np.tanh(x.astype(np.float64))
     ulps = np.abs(out - exact) / np.spacing(np.abs(exact).astype(F32)).astype(np.float64)
-    assert ulps.max() <= 8  # measured: 6.6 ulps near |x| = 5.8
+    assert ulps.max() <= 8  # measured: 5.3 ulps near |x| = 3.7
     assert np.all(np.abs(out) <= 1) and np.all(np.sign(out) == np.sign(x))
+
+
+def test_the_kernels_tanh_is_tanh_fast_bit_for_bit():
+    """Self-loops of weight 1: each row's sum is its state, so the kernel's new states are
+    its vector tanh of them, which must be the scalar ``tanh_fast``'s bits."""
+    n = 64
+    rng = np.random.default_rng(5)
+    prog = prepare_fast(n, np.arange(n), np.arange(n))
+    W = aligned_zeros((n + 1) * LANES, F32)
+    W[: n * LANES] = 1.0
+    X = aligned_zeros(n * LANES, F32)
+    X[:] = (rng.standard_normal(n * LANES) * 10.0 ** rng.uniform(-6, 1, n * LANES)).astype(F32)
+    X[: 2 * LANES] *= F32(1e-4)  # two rows tiny in every lane
+    Y = aligned_zeros(n * LANES, F32)
+    H = aligned_zeros(LANES, F32)
+    fast_iteration(prog.ops, prog.meta, W, 0, X, 0, Y, 0, H, 0, False)
+    want = np.empty_like(X)
+    _tanh_fast_all(X, want)
+    assert np.array_equal(Y.view(np.int32), want.view(np.int32))
 
 
 def _random_network(rng, n, e):
@@ -117,7 +136,7 @@ def test_fast_plastic_episodes_agree_with_the_reference():
     ],
 )
 def test_fast_frozen_episodes_agree_with_the_reference(name, task, dims, floor):
-    """Measured: CartPole 99.975% of the 400 x 20 published frozen episodes (one network
+    """Measured: CartPole 99.99% of the 400 x 20 published frozen episodes (one episode
     differs), Acrobot all of them."""
     total = same = 0
     for r in load_golden(name):

@@ -9,7 +9,8 @@ the tanh's float64 range and its midpoint checks. The fast form drops both:
   multiply-adds on two accumulators (even and odd edges) kept in registers, added at the
   end: a different order and fewer roundings than the reference's;
 * tanh as a float32 rational function (``tanh_fast``: Eigen's minimax approximation,
-  within a few float32 ulps of the true tanh), applied to the sum before it is stored.
+  by Estrin's scheme, within 5.3 float32 ulps of the true tanh), applied to the sum
+  before it is stored; a row tiny in every lane is its own tanh (no arithmetic).
 
 Every state is then within a few ulps of the exact one after an iteration, but episodes
 are dynamical systems: a close state can cross an argmax (or an angle) bound and the
@@ -45,12 +46,13 @@ from .intrinsics import (
     _vf,
     _vfabs,
     _vfma,
+    fma_f32,
 )
 from .lanes import _UNROLLED, _rows_program
 
 # Eigen's float32 tanh (``ptanh_float``, MathFunctionsImpl.h): x p(x^2) / q(x^2) on
 # [-c, c], c = 7.90531110763549805 (beyond it the quotient is 1 to float32), x itself
-# below 4e-4. Error a few float32 ulps (tests/test_fast_backend.py measures it).
+# below 4e-4. Error <= 5.3 float32 ulps (tests/test_fast_backend.py measures it).
 _CLAMP = 7.90531110763549805
 _TINY = 0.0004
 _ALPHA = (  # alpha_1, alpha_3, ..., alpha_13: the numerator's coefficients
@@ -62,24 +64,30 @@ _BETA = (4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.198
 
 @njit(**_JIT)
 def tanh_fast(x):
-    """``tanh_fast`` of one float32, in the fast kernel's float32 arithmetic (tests
-    compare the vector form with it lane by lane, and it with the true tanh)."""
+    """``tanh_fast`` of one float32, with the fast kernel's operations (tests compare the
+    kernel's vector form with it, and it with the true tanh): p and q by Estrin's scheme
+    in t = x^2 with fused multiply-adds, a dependency chain of 4 instead of Horner's 7
+    multiply-adds (the kernel is latency-bound: each row's sum, tanh and store is one
+    chain)."""
     x = F32(x)
     c = F32(_CLAMP)
     x = min(max(x, -c), c)
-    x2 = x * x
-    p = F32(_ALPHA[6])
-    for a in (_ALPHA[5], _ALPHA[4], _ALPHA[3], _ALPHA[2], _ALPHA[1], _ALPHA[0]):
-        p = p * x2 + F32(a)
-    q = F32(_BETA[3])
-    for b in (_BETA[2], _BETA[1], _BETA[0]):
-        q = q * x2 + F32(b)
-    return x if abs(x) < F32(_TINY) else (x * p) / q
+    if abs(x) < F32(_TINY):
+        return x
+    a1, a3, a5, a7, a9, a11, a13 = _ALPHA
+    b0, b2, b4, b6 = _BETA
+    t = x * x
+    t2 = t * t
+    t4 = t2 * t2
+    low = fma_f32(t2, fma_f32(t, F32(a7), F32(a5)), fma_f32(t, F32(a3), F32(a1)))
+    high = fma_f32(t2, F32(a13), fma_f32(t, F32(a11), F32(a9)))
+    p = fma_f32(t4, high, low)
+    q = fma_f32(t2, fma_f32(t, F32(b6), F32(b4)), fma_f32(t, F32(b2), F32(b0)))
+    return (x * p) / q
 
 
 def _emit_tanh_fast(builder, context, x):
-    """``tanh_fast`` on a vector of LANES floats (the same operations, in the same order:
-    LLVM emits a multiply and an add for ``p * x2 + a``, as numba does for the scalar)."""
+    """``tanh_fast`` on a vector of LANES floats: the same operations in the same order."""
     b = builder
 
     def call(name, *args):
@@ -88,14 +96,22 @@ def _emit_tanh_fast(builder, context, x):
         )
         return b.call(fn, list(args))
 
+    def c(v):
+        return v if isinstance(v, ir.Value) else _vf(v)
+
+    def fma(u, v, w):
+        return _vfma(b, c(u), c(v), c(w))
+
     x = call("maxnum", call("minnum", x, _vf(_CLAMP)), _vf(-_CLAMP))
-    x2 = b.fmul(x, x)
-    p = _vf(_ALPHA[6])
-    for a in _ALPHA[5::-1]:
-        p = b.fadd(b.fmul(p, x2), _vf(a))
-    q = _vf(_BETA[3])
-    for c in _BETA[2::-1]:
-        q = b.fadd(b.fmul(q, x2), _vf(c))
+    a1, a3, a5, a7, a9, a11, a13 = _ALPHA
+    b0, b2, b4, b6 = _BETA
+    t = b.fmul(x, x)
+    t2 = b.fmul(t, t)
+    t4 = b.fmul(t2, t2)
+    low = fma(t2, fma(t, a7, a5), fma(t, a3, a1))
+    high = fma(t2, a13, fma(t, a11, a9))
+    p = fma(t4, high, low)
+    q = fma(t2, fma(t, b6, b4), fma(t, b2, b0))
     y = b.fdiv(b.fmul(x, p), q)
     tiny = b.fcmp_ordered("<", _vfabs(b, x), _vf(_TINY))
     return b.select(tiny, x, y)
