@@ -143,6 +143,18 @@ def test_tanh_reference_every_float_at_the_top_of_the_vector_range():
     assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
 
 
+def test_tanh_reference_every_float_of_the_float64_range():
+    """Every float32 in [2^-4, 9.1] (both signs, ~120M), where the lane kernel computes in
+    float64 (its exp polynomial by Estrin's scheme), in blocks to bound the memory."""
+    for sign in (0, 0x80000000):
+        for start in range(SMALL, SAT + 1, 1 << 23):
+            b = np.arange(start, min(start + (1 << 23), SAT + 1), dtype=np.int64) | sign
+            xs = b.astype(np.uint32).view(np.float32)
+            got = xs.copy()
+            tanh_inplace(got)
+            assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
+
+
 def test_tanh_numpy_float64_is_the_reference_tanh():
     xs = np.random.default_rng(3).normal(0, 1, 1_000_000).astype(np.float32)
     xs *= F32(10) ** np.random.default_rng(4).integers(-9, 2, xs.size).astype(np.float32)

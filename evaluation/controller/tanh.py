@@ -273,6 +273,22 @@ def lanes_tanh(typingctx, a, offset):
     return sig, codegen
 
 
+def _emit_exp_poly(b, r, cd):
+    """_tanh_mid's degree-12 polynomial of exp(r) by Estrin's scheme with fma: a chain of
+    4 fmas after r^8 instead of Horner's 12 (the rows' tanh is latency-bound), with no
+    more roundings per term; inside _tanh_mid's bound (every float32 in [2^-4, 9.1] of
+    either sign checked against glibc, see tests/test_controller.py)."""
+    coefs = (1.0, 1.0, _E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12)
+    r2 = b.fmul(r, r)
+    r4 = b.fmul(r2, r2)
+    r8 = b.fmul(r4, r4)
+    pairs = [_vfma(b, cd(coefs[k + 1]), r, cd(coefs[k])) for k in range(0, 12, 2)]
+    pairs.append(cd(coefs[12]))
+    quads = [_vfma(b, pairs[k + 1], r2, pairs[k]) for k in range(0, 6, 2)] + [pairs[6]]
+    octs = [_vfma(b, quads[1], r4, quads[0]), _vfma(b, quads[3], r4, quads[2])]
+    return _vfma(b, octs[1], r8, octs[0])
+
+
 def _emit_tanh_mid(b, x0, ax):
     """(float32 results, suspect mask) of the lanes with |x| >= 2^-4: ``_tanh_mid`` on
     a clamped to [2^-4, 9.1] (other lanes compute garbage), +-1 from 9.1 to inf,
@@ -293,9 +309,7 @@ def _emit_tanh_mid(b, x0, ax):
     k = b.bitcast(kd, vl)
     kd = b.fsub(kd, cd(_ROUND))
     r = b.fsub(b.fsub(z, b.fmul(kd, cd(_LN2_HI))), b.fmul(kd, cd(_LN2_LO)))
-    p = _vfma(b, cd(_E12), r, cd(_E11))  # Horner with fma: inside _tanh_mid's bound
-    for coef in (_E10, _E9, _E8, _E7, _E6, _E5, _E4, _E3, _E2, 1.0, 1.0):
-        p = _vfma(b, p, r, cd(coef))
+    p = _emit_exp_poly(b, r, cd)
     t = b.fmul(p, b.bitcast(b.shl(b.add(k, cl(1023)), cl(52)), _VD))
     y = b.fdiv(b.fsub(cd(1.0), t), b.fadd(cd(1.0), t))
     low = b.sub(b.and_(b.bitcast(y, vl), cl(_LOW29)), cl(_MID29))
