@@ -118,6 +118,22 @@ def update_block_for(kernel, n_theta: int):
     inlined = numba.njit(inline="always", error_model="numpy")(kernel.py_func)
     lane_row = _lane_row(n_theta)
 
+    @numba.njit(inline="always", error_model="numpy")
+    def rule_at(
+        p, e_block, i, h_block, a_row, b_row, q_row, w_block, w0, thinking_steps, l_eta, l_lam,
+        lane_theta, tag, l_mr, l_mn, l_c, j
+    ):
+        """The rule's new p of (edge, lane) i = (k, j), its eligibility stored, clipped to
+        w_max (a select: w_max = inf never clips)."""
+        p_new, e_new = inlined(
+            p, e_block[i], h_block[i], a_row[j], b_row[j], q_row[j], w_block[i], w0,
+            thinking_steps, l_eta[j], l_lam[j], lane_row(lane_theta, j), tag, l_mr[j], l_mn[j]
+        )
+        e_block[i] = e_new
+        c = F32(l_c[j])
+        wc = w0 + p_new
+        return c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
+
     @numba.njit(**_JIT)
     def update_block(
         n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
@@ -144,6 +160,9 @@ def update_block_for(kernel, n_theta: int):
         for i in range(n_theta):  # the lanes' parameters, parameter-major
             for j in range(LANES):
                 lane_theta[i * LANES + j] = theta[q0 + j, i]
+        all_on = True  # every lane updates: the plain commit (see rollout._update_block)
+        for j in range(lanes):
+            all_on = all_on and l_upd[j] != 0
         for k in range(n_edges):
             post, pre = edges[2 * k], edges[2 * k + 1]
             w0 = W0[k]
@@ -151,20 +170,26 @@ def update_block_for(kernel, n_theta: int):
             a_row = SA[xo + pre : xo + pre + LANES]
             b_row = SB[xo + post : xo + post + LANES]
             q_row = SQ[xo + post : xo + post + LANES]
-            for j in range(lanes):
-                i = k * LANES + j
-                p = p_block[i]
-                p_new, e_new = inlined(
-                    p, e_block[i], h_block[i], a_row[j], b_row[j], q_row[j], w_block[i], w0,
-                    thinking_steps, l_eta[j], l_lam[j], lane_row(lane_theta, j), tag, l_mr[j],
-                    l_mn[j]
-                )
-                e_block[i] = e_new
-                c = F32(l_c[j])
-                wc = w0 + p_new
-                p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
-                on = -np.int32(l_upd[j])  # all ones where the rule is on, else 0
-                p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
+            if all_on:
+                for j in range(lanes):
+                    i = k * LANES + j
+                    p = p_block[i]
+                    p_new = rule_at(
+                        p, e_block, i, h_block, a_row, b_row, q_row, w_block, w0, thinking_steps,
+                        l_eta, l_lam, lane_theta, tag, l_mr, l_mn, l_c, j
+                    )
+                    delta = p_new - p
+                    p_block[i], w_block[i], absd[i] = p_new, w_block[i] + delta, abs(delta)
+            else:
+                for j in range(lanes):
+                    i = k * LANES + j
+                    p = p_block[i]
+                    p_new = rule_at(
+                        p, e_block, i, h_block, a_row, b_row, q_row, w_block, w0, thinking_steps,
+                        l_eta, l_lam, lane_theta, tag, l_mr, l_mn, l_c, j
+                    )
+                    on = -np.int32(l_upd[j])  # all ones where the rule is on, else 0
+                    p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
         lanes_column_sums(change, absd, 0, n_edges)
 
     return update_block
