@@ -17,7 +17,7 @@ task:
   switch_step: null
   rule: hebbian_decay
 backend: compiled          # compiled: the reference's bits; fast: opt-in, faster, not the
-                           # reference's bits (its runs are other MLflow runs; bench_fast.py)
+                           # reference's bits (experiment ${name}-fast, directory out/fast)
 conditions: [A, B, C]
 seeds: ${range:1000,1030}  # run seeds: default_rng(seed) draws generation 0, default_rng(seed*10000+g) breeds g+1
 ga:

@@ -268,11 +268,21 @@ def run_one(
     progress.end_run(result.history[-1])
 
 
+def campaign_place(cfg: DictConfig) -> tuple[str, Path]:
+    """(MLflow experiment, output directory) of the campaign. Runs on the opt-in fast
+    backend go to their own, ``NAME-fast`` and ``OUT/fast``: their checkpoints, artifacts,
+    MLflow runs and compare report never meet the exact campaign's."""
+    backend = cfg.get("backend", "compiled")
+    if backend == "compiled":
+        return cfg.name, Path(cfg.out)
+    return f"{cfg.name}-{backend}", Path(cfg.out) / backend
+
+
 def campaign_command(cfg: DictConfig) -> int:
     specs = campaign_specs(cfg)
-    out = Path(cfg.out)
+    experiment, out = campaign_place(cfg)
     client = tracking.client_for(cfg.tracking_uri)
-    exp_id = tracking.experiment_id(client, cfg.name, cfg.artifact_root)
+    exp_id = tracking.experiment_id(client, experiment, cfg.artifact_root)
     executor = make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     try:
         with CampaignProgress(len(specs), cfg.ga.population, enabled=cfg.progress) as progress:
@@ -284,7 +294,7 @@ def campaign_command(cfg: DictConfig) -> int:
         from .compare import compare_campaign
 
         report = compare_campaign(
-            cfg.tracking_uri, cfg.name, Path(cfg.out) / "compare", level=cfg.compare_level
+            cfg.tracking_uri, experiment, out / "compare", level=cfg.compare_level
         )
         print(f"compare report: {report}")
     return 0

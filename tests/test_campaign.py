@@ -362,3 +362,25 @@ def test_campaign_into_a_real_mlflow_server(tmp_path):
     finally:
         server.terminate()
         server.wait(timeout=30)
+
+
+def test_a_fast_campaign_is_its_own_experiment_and_directory(finished_campaign):
+    """backend=fast runs go to the experiment NAME-fast and the directory OUT/fast (keys
+    .../fast): the exact campaign's runs and checkpoints stay as they were. Measured on
+    this small campaign: every generation's best fitness the exact one's."""
+    tmp = finished_campaign
+    uri = f"sqlite:///{tmp / 'mlflow.db'}"
+    before = final_state(tmp / "out")
+    exact = campaign_runs(uri)
+    args = [a for a in campaign_args(tmp, "backend=fast") if not a.startswith("seeds=")]
+    assert main([*args, "seeds=[1000]", "conditions=[A]"]) == 0
+    assert final_state(tmp / "out") == before and campaign_runs(uri).keys() == exact.keys()
+    ((key, run),) = campaign_runs(uri, "cartpole_10x10-fast").items()
+    assert key == "cartpole_10x10/A/1000/fast" and run.data.params["backend"] == "fast"
+    assert run.data.tags["morphoplast.done"] == "true"
+    assert (tmp / "out" / "fast" / "A" / "1000" / "checkpoint.json").is_file()
+    assert (tmp / "out" / "fast" / "compare").is_dir()
+    fast_best = metric_steps(uri, run.info.run_id, "best_fitness")
+    exact_best = metric_steps(uri, exact["cartpole_10x10/A/1000"].info.run_id, "best_fitness")
+    assert [s for s, _ in fast_best] == [0, 1, 2, 3]
+    assert fast_best == exact_best
