@@ -210,6 +210,13 @@ def is_evaluable(net: Network, spec: TaskSpec) -> bool:
     return net.n_neurons >= max(spec.min_neurons, spec.obs_dim, spec.n_actions)
 
 
+def check_backend(backend: str) -> str:
+    """``backend`` if it is one of ``BACKENDS``, else a ValueError naming the choices."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
+    return backend
+
+
 def check_network_fits(net: Network, spec: TaskSpec) -> None:
     """A ValueError unless ``net`` has the task's inputs and enough outputs for its action
     space (``morphoplast evaluate`` makes it an error line; the GA's too-small networks are
@@ -245,8 +252,7 @@ def evaluate(
     it). Rules with named parameters (which may read a modulatory neuron or neuron sums)
     always run the whole network.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
+    check_backend(backend)
     spec = episodes.spec
     if not spec.has_twin:
         backend = "gym"

@@ -239,7 +239,7 @@ def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_
 
 
 @numba.njit(**_LEAF_JIT)
-def _think_block_fast(ops, meta, edges, W, wo, X, Y, xo, H, ho, thinking_steps, trace):
+def _think_block_fast(ops, meta, W, wo, X, Y, xo, H, ho, thinking_steps, trace):
     """``_think_block`` in the fast form (``controller.fast``, not the reference's bits):
     ``fast_iteration``, which also adds each row's trace products right after its sum."""
     n_edges = meta[1]
@@ -423,8 +423,7 @@ def _run_batch(
                     updates = updates or in_phase2 or not offon[q]
             if fast:
                 _think_block_fast(
-                    ops, meta, edges, W, b * WB, X, Y, b * XB, H, b * EB, thinking_steps,
-                    updates
+                    ops, meta, W, b * WB, X, Y, b * XB, H, b * EB, thinking_steps, updates
                 )
             else:
                 _think_block(

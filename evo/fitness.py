@@ -16,7 +16,7 @@ import numpy as np
 
 from ..development import Genome, grow_network
 from ..development.grow import DevelopmentLimitError
-from ..evaluation.evaluator import BACKENDS, Episodes, Points, evaluate
+from ..evaluation.evaluator import Episodes, Points, check_backend, evaluate
 from ..plasticity.rules import get_rule
 
 
@@ -33,8 +33,7 @@ class FitnessTask:
     backend: str = "compiled"
 
     def __post_init__(self) -> None:
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
+        check_backend(self.backend)
 
     def episodes(self) -> Episodes:
         return _episodes(self)

@@ -17,7 +17,13 @@ from tqdm import tqdm
 
 from ..development import GenomeError
 from ..envs.tasks import task_spec
-from ..evaluation.evaluator import BACKENDS, Episodes, Points, check_network_fits, evaluate
+from ..evaluation.evaluator import (
+    Episodes,
+    Points,
+    check_backend,
+    check_network_fits,
+    evaluate,
+)
 from ..fileio import atomic_write
 from .develop import grow, limits_of
 from .errors import UsageError
@@ -138,9 +144,10 @@ def evaluate_command(cfg: DictConfig) -> int:
     spec = task_spec(cfg.task)
     limits = limits_of(cfg)
     weight_changes = checked_flag(cfg, "weight_changes")
-    backend = cfg.get("backend", "compiled")
-    if backend not in BACKENDS:
-        raise UsageError(f"unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
+    try:
+        backend = check_backend(cfg.get("backend", "compiled"))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     try:
         records = read_records(cfg.input)
     except InputError as exc:

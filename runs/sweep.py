@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..envs.physics import resolve_variant
 from ..envs.tasks import STRATA, task_spec
-from ..evaluation.evaluator import BACKENDS, Episodes, Points, evaluate
+from ..evaluation.evaluator import Episodes, Points, check_backend, evaluate
 from ..evo.executors import make_executor
 from ..plasticity.rules import PROTOCOLS, get_rule
 from .errors import UsageError
@@ -74,8 +74,7 @@ class SweepSpec:
             raise ValueError("seeds must list at least one reset seed")
         if not isinstance(self.weight_changes, bool):
             raise ValueError(f"weight_changes must be true or false, got {self.weight_changes!r}")
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
+        check_backend(self.backend)
         if self.protocol == "off_on" and self.variant is None:
             raise ValueError("protocol off_on needs a variant (plasticity starts at the switch)")
         if self.variant is not None and not isinstance(self.variant, str):

@@ -32,7 +32,6 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
-from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
 from .intrinsics import (
@@ -48,7 +47,7 @@ from .intrinsics import (
     _vfma,
     fma_f32,
 )
-from .lanes import _UNROLLED, _rows_program
+from .lanes import _check_ops, _rows_program, _switch_on_count
 
 # Eigen's float32 tanh (``ptanh_float``, MathFunctionsImpl.h): x p(x^2) / q(x^2) on
 # [-c, c], c = 7.90531110763549805 (beyond it the quotient is 1 to float32), x itself
@@ -122,8 +121,7 @@ def _row_kernel(trace: bool):
 
     def typer(typingctx, y, yo, w, wo, x, xo, ops, k, n, h, ho):
         _check_lane_arrays(y, w, x, h)
-        if not (isinstance(ops, types.Array) and ops.ndim == 1 and ops.dtype == types.int32):
-            raise TypingError(f"the fast row kernel's ops must be a 1-D int32 array, got {ops}")
+        _check_ops("the fast row kernel", ops)
         i = types.intp
         return types.void(y, i, w, i, x, i, ops, i, i, h, i), codegen
 
@@ -165,13 +163,7 @@ def _row_kernel(trace: bool):
                     b.store(_emit_tanh_fast(b, context, total), ptr, align=4)
             return b.load(ptr, align=4)
 
-        done = b.append_basic_block("row_done")
-        looped = b.append_basic_block("row_loop")
-        switch = b.switch(n_, looped)
-        for count in range(_UNROLLED + 1):
-            case = b.append_basic_block(f"row_{count}")
-            switch.add_case(ir.Constant(n_.type, count), case)
-            b.position_at_end(case)
+        def straight(count):
             sums = [_vf(0.0), _vf(0.0)]
             for j in range(count):
                 sums[j % 2] = add_edge(ir.Constant(i64, j), sums[j % 2])
@@ -179,23 +171,23 @@ def _row_kernel(trace: bool):
             if trace:
                 for j in range(count):
                     trace_edge(ir.Constant(i64, j), yv)
-            b.branch(done)
-        b.position_at_end(looped)
-        even = cgutils.alloca_once_value(b, _vf(0.0))
-        odd = cgutils.alloca_once_value(b, _vf(0.0))
-        two = ir.Constant(i64, 2)
-        with cgutils.for_range(b, b.sdiv(n_, two)) as loop:
-            j = b.mul(loop.index, two)
-            b.store(add_edge(j, b.load(even)), even)
-            b.store(add_edge(b.add(j, ir.Constant(i64, 1)), b.load(odd)), odd)
-        with b.if_then(b.icmp_signed("!=", b.srem(n_, two), ir.Constant(i64, 0))):
-            b.store(add_edge(b.sub(n_, ir.Constant(i64, 1)), b.load(even)), even)
-        yv = store(b.load(even), b.load(odd))
-        if trace:
-            with cgutils.for_range(b, n_) as loop:
-                trace_edge(loop.index, yv)
-        b.branch(done)
-        b.position_at_end(done)
+
+        def looped():
+            even = cgutils.alloca_once_value(b, _vf(0.0))
+            odd = cgutils.alloca_once_value(b, _vf(0.0))
+            two = ir.Constant(i64, 2)
+            with cgutils.for_range(b, b.sdiv(n_, two)) as loop:
+                j = b.mul(loop.index, two)
+                b.store(add_edge(j, b.load(even)), even)
+                b.store(add_edge(b.add(j, ir.Constant(i64, 1)), b.load(odd)), odd)
+            with b.if_then(b.icmp_signed("!=", b.srem(n_, two), ir.Constant(i64, 0))):
+                b.store(add_edge(b.sub(n_, ir.Constant(i64, 1)), b.load(even)), even)
+            yv = store(b.load(even), b.load(odd))
+            if trace:
+                with cgutils.for_range(b, n_) as loop:
+                    trace_edge(loop.index, yv)
+
+        _switch_on_count(b, n_, straight, looped)
         return context.get_dummy_value()
 
     return intrinsic(typer)
@@ -253,18 +245,15 @@ def fast_iteration(ops, meta, W, wo, X, xo, Y, yo, H, ho, trace):
     Y[r] = tanh_fast(W @ X)[r] for every computed row r (Y must not be X); with
     ``trace``, also H[k] += Y[post] * X[pre] for every edge k (H's block at ho)."""
     k = 0
-    if trace:
-        for _ in range(meta[3]):
-            row, first, count = ops[k], ops[k + 1], ops[k + 2]
+    for _ in range(meta[3]):
+        row, first, count = ops[k], ops[k + 1], ops[k + 2]
+        if trace:
             lanes_row_tanh_trace(
                 Y, yo + row, W, wo + first, X, xo, ops, k + 3, count, H, ho + first
             )
-            k += 3 + count
-    else:
-        for _ in range(meta[3]):
-            row, first, count = ops[k], ops[k + 1], ops[k + 2]
+        else:
             lanes_row_tanh_fast(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count, H, ho)
-            k += 3 + count
+        k += 3 + count
 
 
 def fast_iteration_numpy(prog: FastProgram, w: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -275,6 +275,31 @@ def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.
 _UNROLLED = 8  # rows of up to this many edges run straight-line code (no loop branch)
 
 
+def _check_ops(name, ops):
+    """A rows program must be a 1-D int32 array (a TypingError naming the kernel)."""
+    if not (isinstance(ops, types.Array) and ops.ndim == 1 and ops.dtype == types.int32):
+        raise TypingError(f"{name}: ops must be a 1-D int32 array, got {ops}")
+
+
+def _switch_on_count(b, n, straight, looped):
+    """A row kernel's control flow: a switch on its edge count n jumps to the straight-line
+    code ``straight(count)`` for n up to ``_UNROLLED``, to ``looped()`` beyond; both then
+    continue after it."""
+    done = b.append_basic_block("row_done")
+    loop_block = b.append_basic_block("row_loop")
+    switch = b.switch(n, loop_block)
+    for count in range(_UNROLLED + 1):
+        case = b.append_basic_block(f"row_{count}")
+        switch.add_case(ir.Constant(n.type, count), case)
+        b.position_at_end(case)
+        straight(count)
+        b.branch(done)
+    b.position_at_end(loop_block)
+    looped()
+    b.branch(done)
+    b.position_at_end(done)
+
+
 @intrinsic
 def lanes_row_sum(typingctx, y, yo, w, wo, x, xo, ops, k, n):
     """y[yo] = (((+0 + round(w[wo] x[xo + ops[k]])) + round(w[wo + LANES] x[xo + ops[k+1]]))
@@ -282,8 +307,7 @@ def lanes_row_sum(typingctx, y, yo, w, wo, x, xo, ops, k, n):
     registers. A switch on n jumps to straight-line code for n up to ``_UNROLLED`` (rows
     listed by count make the jump predictable), a loop beyond."""
     _check_lane_arrays(y, w, x)
-    if not (isinstance(ops, types.Array) and ops.ndim == 1 and ops.dtype == types.int32):
-        raise TypingError(f"lanes_row_sum: ops must be a 1-D int32 array, got {ops}")
+    _check_ops("lanes_row_sum", ops)
     i = types.intp
     sig = types.void(y, i, w, i, x, i, ops, i, i)
 
@@ -303,25 +327,19 @@ def lanes_row_sum(typingctx, y, yo, w, wo, x, xo, ops, k, n):
         def store(total):
             b.store(total, _lane_ptr(context, b, ty_y, y_, yo_), align=4)
 
-        done = b.append_basic_block("row_done")
-        looped = b.append_basic_block("row_loop")
-        switch = b.switch(n_, looped)
-        for count in range(_UNROLLED + 1):
-            case = b.append_basic_block(f"row_{count}")
-            switch.add_case(ir.Constant(n_.type, count), case)
-            b.position_at_end(case)
+        def straight(count):
             total = _vf(0.0)  # the row's sum starts at +0, as the one-vector kernel's
             for j in range(count):
                 total = add_edge(ir.Constant(i64, j), total)
             store(total)
-            b.branch(done)
-        b.position_at_end(looped)
-        total = cgutils.alloca_once_value(b, _vf(0.0))
-        with cgutils.for_range(b, n_) as loop:
-            b.store(add_edge(loop.index, b.load(total)), total)
-        store(b.load(total))
-        b.branch(done)
-        b.position_at_end(done)
+
+        def looped():
+            total = cgutils.alloca_once_value(b, _vf(0.0))
+            with cgutils.for_range(b, n_) as loop:
+                b.store(add_edge(loop.index, b.load(total)), total)
+            store(b.load(total))
+
+        _switch_on_count(b, n_, straight, looped)
         return context.get_dummy_value()
 
     return sig, codegen
