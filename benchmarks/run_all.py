@@ -23,6 +23,7 @@ def main() -> int:
     failed = []
     for name in (
         "bench_development.py",
+        "bench_startup.py",
         "bench_envs.py",
         "bench_controller.py",
         "bench_evaluator.py",

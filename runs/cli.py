@@ -8,6 +8,7 @@ with one line naming the problem, and exit status 2.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 
@@ -93,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
         progress_interval()  # a bad MORPHOPLAST_PROGRESS_INTERVAL fails before any work
         module, function, _ = COMMANDS[command]
         run = getattr(importlib.import_module(f"morphoplast.runs.{module}"), function)
+        if not gc.isenabled():  # turned off by `entry` for the imports
+            gc.freeze()  # what they built lives to the end: later collections skip it
+            gc.enable()
         return int(run(cfg) or 0)
     except UsageError as exc:
         print(f"morphoplast {command}: {exc}", file=sys.stderr)
@@ -102,5 +106,19 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``morphoplast`` command: ``main`` with the cyclic garbage collector kept out of
+    the start-up and the exit. The imports build some 140,000 objects and no garbage, and
+    the interpreter's shutdown collects them all again (each pass traversing every one):
+    together about a quarter of a short command's time (1.4 s of a one-genome
+    ``develop``). Objects alive when the command's work starts, or when it returns, are
+    frozen (``gc.freeze``): no later collection scans them; the work itself runs with
+    the collector on as usual."""
+    gc.disable()
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -14,16 +14,6 @@ import threading
 import time
 from collections.abc import Callable
 
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-
 INTERVAL_ENV = "MORPHOPLAST_PROGRESS_INTERVAL"
 DEFAULT_INTERVAL = 30.0
 
@@ -132,6 +122,17 @@ class CampaignProgress:
     a progress line every :func:`progress_interval` seconds."""
 
     def __init__(self, n_runs: int, population: int, enabled: bool = True):
+        # imported here: every command imports this module, only campaigns draw with rich
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
         self.console = Console(stderr=True)
         self.live = enabled and self.console.is_terminal
         self.enabled = enabled
