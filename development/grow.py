@@ -624,9 +624,23 @@ def step(state: GridState, genome: Genome, n_steps: int = 1) -> GridState:
 @numba.njit(cache=True)
 def last_event_of_each_pair(source, target, n_ids):
     """Indices of the last event of every (source, target) pair, pairs ascending (ids in
-    [0, n_ids)): two stable counting sorts (by target, then by source) keep each pair's
-    events in time order, and the last of each run is kept. O(events + ids), any grid."""
+    [0, n_ids)). With few ids for the events (a pool genome: some 100 ids, 7,000 events)
+    a table of every pair takes each one's latest event in one pass, then a scan lists
+    them in pair order; otherwise two stable counting sorts (by target, then by source)
+    keep each pair's events in time order, and the last of each run is kept. O(events +
+    ids), any grid."""
     k = source.size
+    if n_ids * n_ids <= 4 * k + 4096:
+        latest = np.full(n_ids * n_ids, -1, dtype=np.int64)
+        for i in range(k):
+            latest[source[i] * n_ids + target[i]] = i
+        last = np.empty(k, dtype=np.int64)
+        m = 0
+        for i in latest:
+            if i >= 0:
+                last[m] = i
+                m += 1
+        return last[:m]
     order = np.arange(k)
     for key in (target, source):
         start = np.zeros(n_ids + 1, dtype=np.int64)

@@ -71,7 +71,7 @@ class Network:
         source, target = ids[self.pre], ids[self.post]
         order = np.lexsort((self.weight, target, source))  # as sorted() orders the triples
         columns = (source[order].tolist(), target[order].tolist(), self.weight[order].tolist())
-        return [[s, t, w] for s, t, w in zip(*columns, strict=True)]
+        return list(map(list, zip(*columns, strict=True)))
 
     def to_record(self) -> dict[str, Any]:
         """The JSON record of ``morphoplast develop`` (the golden data's network fields)."""

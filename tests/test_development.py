@@ -186,15 +186,16 @@ def test_controller_network_refuses_an_edge_end_that_is_not_a_neuron():
 
 
 def test_last_event_of_each_pair_equals_its_numpy_version():
-    """The counting-sort kernel against np.unique: random event streams with many repeats,
-    one id, no events."""
+    """The kernel against np.unique: random event streams with many repeats, one id, no
+    events; its pair table (few ids for the events) and its counting sorts (many)."""
     from morphoplast.development.grow import (
         last_event_of_each_pair,
         last_event_of_each_pair_numpy,
     )
 
     rng = np.random.default_rng(17)
-    for n_ids, k in [(2, 0), (2, 5), (5, 40), (30, 2000), (401, 30000)]:
+    cases = [(2, 0), (2, 5), (5, 40), (30, 2000), (401, 30000), (3000, 500), (900, 200_000)]
+    for n_ids, k in cases:
         source = rng.integers(1, n_ids, k)
         target = rng.integers(1, n_ids, k)
         got = last_event_of_each_pair(source, target, n_ids)
