@@ -10,6 +10,8 @@ of bench_evaluator.py (the same grids, the 20 seeds 42..61, one core), per task:
 
 * seconds per network, exact ("compiled") and fast, alternating, best of 2: the ratio,
   for the full evaluation (|delta w| sums included) and for rewards only (GA fitness);
+* the roofline line of the full evaluation: the sums' edge multiply-adds (E x T x
+  environment steps) per second, each backend, against the core's float32 FMA peak;
 * agreement over every (network, point, seed) episode: the share with the exact reward,
   the mean and largest |reward difference|, and per (network, point) the largest
   difference of the 20-episode mean reward (what a sweep row reports).
@@ -21,7 +23,13 @@ import argparse
 import time
 
 import numpy as np
-from bench_evaluator import GRIDS, REFERENCE_SECONDS_PER_EVALUATION, SEEDS, competent_networks
+from bench_evaluator import (
+    GRIDS,
+    REFERENCE_SECONDS_PER_EVALUATION,
+    SEEDS,
+    competent_networks,
+    fma_peak_per_core,
+)
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate
 
 
@@ -47,11 +55,13 @@ def main() -> None:
               f"{len(SEEDS)} seeds")  # fmt: skip
         for weight_changes, label in ((True, "full evaluation"), (False, "rewards only")):
             seconds = {"compiled": 0.0, "fast": 0.0}
+            macs = {"compiled": 0.0, "fast": 0.0}  # the sums' edge multiply-adds, E x T x steps
             exact, fast = [], []
             for net in nets:
                 for backend in seconds:
                     t, ev = timed(net, episodes, grid, backend, weight_changes)
                     seconds[backend] += t / len(nets)
+                    macs[backend] += net.n_edges * net.thinking_steps * np.nansum(ev.lengths)
                     (exact if backend == "compiled" else fast).append(ev.rewards)
             rate = {b: len(grid) / s for b, s in seconds.items()}
             line = (f"  {label}: compiled {seconds['compiled']:.2f} s, fast "
@@ -62,6 +72,12 @@ def main() -> None:
                          f"reference (compiled {rate['compiled'] * 2.30:.0f}x)")  # fmt: skip
             print(line)
             if weight_changes:
+                peak = fma_peak_per_core()
+                rates = {b: macs[b] / (seconds[b] * len(nets)) for b in seconds}
+                print(f"  roofline: edge multiply-adds of the sums, compiled "
+                      f"{rates['compiled'] / 1e9:.2f} G/s ({rates['compiled'] / peak:.1%} of the "
+                      f"{peak / 1e9:.0f} G/s FMA peak), fast {rates['fast'] / 1e9:.2f} G/s "
+                      f"({rates['fast'] / peak:.1%})")  # fmt: skip
                 e, f = np.stack(exact), np.stack(fast)
                 d = np.abs(e - f)
                 point_d = np.abs(e.mean(axis=2) - f.mean(axis=2))
