@@ -133,14 +133,16 @@ def test_tanh_reference_equals_glibc_on_bit_pattern_sample():
     assert np.count_nonzero(bits(vector) != ref) == 0
 
 
-def test_tanh_reference_every_float_at_the_top_of_the_vector_range():
-    """Every float32 in [2^-6, 2^-4] (both signs), where the lane kernel's float32 path has
-    its largest corrections. (Checked offline: all 2^32 patterns, scalar and lanes.)"""
-    b = np.arange(SMALL - (2 << 23), SMALL + 1, dtype=np.int64)
-    xs = np.concatenate([b, b | 0x80000000]).astype(np.uint32).view(np.float32)
-    got = xs.copy()
-    tanh_inplace(got)
-    assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
+def test_tanh_reference_every_float_of_the_float32_range():
+    """Every float32 in [2^-13, 2^-4] (both signs, ~150M), where the lane kernel computes
+    in float32, in blocks to bound the memory. (Checked offline: all 2^32 patterns.)"""
+    for sign in (0, 0x80000000):
+        for start in range(IDENT, SMALL + 1, 1 << 23):
+            b = np.arange(start, min(start + (1 << 23), SMALL + 1), dtype=np.int64) | sign
+            xs = b.astype(np.uint32).view(np.float32)
+            got = xs.copy()
+            tanh_inplace(got)
+            assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
 
 
 def test_tanh_reference_every_float_of_the_float64_range():
@@ -211,6 +213,35 @@ def test_lanes_tanh_rows_of_every_mix_of_ranges():
                 if mask >> j & 1:
                     y[j] = tanh_reference(y[j])
             assert np.array_equal(bits(y), bits(glibc_tanh(x))), (subset, x)
+
+
+@njit(cache=True)
+def _tiny_lanes_beside_a_small_one(sign):
+    """Every float32 bit pattern below 2^-13 (with ``sign``), 15 at a time in lanes 1..15
+    of a row whose lane 0 is in the float32 range: the first pattern ``lanes_tanh`` does
+    not leave as it is (or flags), or -1."""
+    row = np.empty(LANES, np.float32)
+    lane_bits = row.view(np.int32)
+    start = 0
+    while start < IDENT:
+        lane_bits[0] = 0x3C000000  # 2^-7: the row takes the float32 range
+        for j in range(1, LANES):
+            lane_bits[j] = min(start + j - 1, IDENT - 1) | sign
+        mask = lanes_tanh(row, 0)
+        for j in range(1, LANES):
+            if (mask >> j) & 1 or lane_bits[j] != min(start + j - 1, IDENT - 1) | sign:
+                return min(start + j - 1, IDENT - 1)
+        start += LANES - 1
+    return -1
+
+
+@pytest.mark.parametrize("sign", [0, -(1 << 31)])
+def test_lanes_tanh_leaves_every_tiny_float_beside_small_ones(sign):
+    """Below 2^-13 the result is x itself; in a row that takes the float32 range (no lane
+    at 2^-4 or above) those lanes compute that range's formula on x where subnormal
+    arithmetic is fast, which must give x back bit for bit: every such float32, zeros
+    and subnormals included, checked."""
+    assert _tiny_lanes_beside_a_small_one(np.int32(sign)) == -1
 
 
 def test_tanh_inplace_every_length_and_offset():

@@ -189,6 +189,8 @@ def lanes_tanh(typingctx, a, offset):
         )
         entry = b.block
         work = b.append_basic_block("tanh_lanes_work")
+        small_only = b.append_basic_block("tanh_lanes_small_only")
+        some_big = b.append_basic_block("tanh_lanes_some_big")
         small_range = b.append_basic_block("tanh_lanes_small")
         after_small = b.append_basic_block("tanh_lanes_after_small")
         mid = b.append_basic_block("tanh_lanes_mid")
@@ -196,41 +198,45 @@ def lanes_tanh(typingctx, a, offset):
         done = b.append_basic_block("tanh_lanes_done")
         b.cbranch(all_tiny, done, work)
 
+        # no lane at or above 2^-4 (the common row: lanes tiny or small): the float32
+        # range and the store, without the float64 range's tests, phis and selects
+        b.position_at_end(work)
+        any_big = b.icmp_unsigned("!=", b.bitcast(big, mask_ty), no_lanes)
+        b.cbranch(any_big, some_big, small_only)
+
+        b.position_at_end(small_only)
+        if SLOW_SUBNORMALS:
+            s_only, suspect_only = _emit_tanh_small(b, x0, small)
+            b.store(b.select(b.or_(tiny, suspect_only), x0, s_only), ptr, align=4)
+        else:  # the tiny lanes compute on x too: their s is x (see _emit_tanh_small)
+            s_only, suspect_only = _emit_tanh_small(b, x0, small, zero_others=False)
+            b.store(b.select(suspect_only, x0, s_only), ptr, align=4)
+        mask_only = b.or_(
+            b.zext(b.bitcast(suspect_only, mask_ty), i64), ir.Constant(i64, _COMPUTED_SMALL)
+        )
+        b.branch(done)
+
         # the float32 range only if some lane is in [2^-13, 2^-4) (rows of saturated
         # and tiny lanes, common under strong plasticity, skip it)
-        b.position_at_end(work)
+        b.position_at_end(some_big)
         b.cbranch(b.icmp_unsigned("!=", b.bitcast(small, mask_ty), no_lanes), small_range,
                   after_small)  # fmt: skip
 
         # [2^-13, 2^-4): _tanh_small on every lane (others compute on 0)
         b.position_at_end(small_range)
-        x = b.select(small, x0, _vf(0.0))
-        x2 = b.fmul(x, x)
-        # Horner with fma: fewer roundings than _tanh_small's, inside the same bound
-        c = _vfma(b, _vf(_C9F), x2, _vf(_C7F))
-        c = _vfma(b, c, x2, _vf(_C5F))
-        c = _vfma(b, c, x2, _vf(_C3F))
-        corr = b.fmul(x, b.fmul(x2, c))
-        s_small = b.fadd(x, corr)
-        r = b.fsub(corr, b.fsub(s_small, x))
-        sb = b.bitcast(s_small, _VI)
-        half_ulp = b.bitcast(b.sub(b.and_(sb, _vi(_EXP)), _vi(_TWO24)), _VF)
-        bound = b.fadd(b.fmul(_vfabs(b, corr), _vf(_CORR_ERR)), b.fmul(_vfabs(b, x), _vf(_ABS_ERR)))
-        near = b.fcmp_ordered("<=", _vfabs(b, b.fsub(_vfabs(b, r), half_ulp)), bound)
-        pow2 = b.icmp_unsigned("==", b.and_(sb, _vi(_MANT)), _vi(0))
-        suspect_small = b.and_(b.or_(near, pow2), small)
+        s_small, suspect_small = _emit_tanh_small(b, x0, small)
         small_end = b.block
         b.branch(after_small)
 
         b.position_at_end(after_small)
         s = b.phi(_VF)
-        s.add_incoming(x0, work)  # no small lane: s is not selected anywhere
+        s.add_incoming(x0, some_big)  # no small lane: s is not selected anywhere
         s.add_incoming(s_small, small_end)
         small_suspect = b.phi(small.type)
-        small_suspect.add_incoming(ir.Constant(small.type, [0] * LANES), work)
+        small_suspect.add_incoming(ir.Constant(small.type, [0] * LANES), some_big)
         small_suspect.add_incoming(suspect_small, small_end)
         took_small = b.phi(i64)  # for profiling: which ranges were computed
-        took_small.add_incoming(ir.Constant(i64, 0), work)
+        took_small.add_incoming(ir.Constant(i64, 0), some_big)
         took_small.add_incoming(ir.Constant(i64, _COMPUTED_SMALL), small_end)
         # the float64 range only if some lane is in [2^-4, 9.1) or NaN (saturated
         # lanes, common in strongly driven networks, just take +-1 below)
@@ -267,10 +273,36 @@ def lanes_tanh(typingctx, a, offset):
         b.position_at_end(done)
         result = b.phi(i64)
         result.add_incoming(ir.Constant(i64, 0), entry)
+        result.add_incoming(mask_only, small_only)
         result.add_incoming(mask, join_end)
         return b.or_(result, flags)
 
     return sig, codegen
+
+
+def _emit_tanh_small(b, x0, small, zero_others=True):
+    """(float32 results, suspect mask) of ``_tanh_small`` on the lanes ``small``; the
+    others compute on 0 (subnormal-free; their results are not used), or, without
+    ``zero_others`` (where subnormal arithmetic is fast), on x0 itself: below 2^-13 that
+    gives s = x0 exactly (|corr| < |x|^3 / 3 < ulp(x) / 12, or 0 when x^2 underflows), the
+    lane's result, once s carries x0's sign (-0 + corr is +0)."""
+    x = b.select(small, x0, _vf(0.0)) if zero_others else x0
+    x2 = b.fmul(x, x)
+    # Horner with fma: fewer roundings than _tanh_small's, inside the same bound
+    c = _vfma(b, _vf(_C9F), x2, _vf(_C7F))
+    c = _vfma(b, c, x2, _vf(_C5F))
+    c = _vfma(b, c, x2, _vf(_C3F))
+    corr = b.fmul(x, b.fmul(x2, c))
+    s = b.fadd(x, corr)
+    r = b.fsub(corr, b.fsub(s, x))
+    if not zero_others:  # tanh is odd; s has x's sign already unless x is -0
+        s = b.bitcast(b.or_(b.bitcast(s, _VI), b.and_(b.bitcast(x, _VI), _vi(_SIGN))), _VF)
+    sb = b.bitcast(s, _VI)
+    half_ulp = b.bitcast(b.sub(b.and_(sb, _vi(_EXP)), _vi(_TWO24)), _VF)
+    bound = b.fadd(b.fmul(_vfabs(b, corr), _vf(_CORR_ERR)), b.fmul(_vfabs(b, x), _vf(_ABS_ERR)))
+    near = b.fcmp_ordered("<=", _vfabs(b, b.fsub(_vfabs(b, r), half_ulp)), bound)
+    pow2 = b.icmp_unsigned("==", b.and_(sb, _vi(_MANT)), _vi(0))
+    return s, b.and_(b.or_(near, pow2), small)
 
 
 def _emit_exp_poly(b, r, cd):
