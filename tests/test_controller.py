@@ -133,28 +133,30 @@ def test_tanh_reference_equals_glibc_on_bit_pattern_sample():
     assert np.count_nonzero(bits(vector) != ref) == 0
 
 
-def test_tanh_reference_every_float_of_the_float32_range():
-    """Every float32 in [2^-13, 2^-4] (both signs, ~150M), where the lane kernel computes
-    in float32, in blocks to bound the memory. (Checked offline: all 2^32 patterns.)"""
+def _mismatches_with_glibc(first: int, last: int) -> int:
+    """How many float32 with |bits| in [first, last] (both signs) ``tanh_inplace`` gives
+    other bits than glibc for, in blocks of 2^23 to bound the memory."""
+    count = 0
     for sign in (0, 0x80000000):
-        for start in range(IDENT, SMALL + 1, 1 << 23):
-            b = np.arange(start, min(start + (1 << 23), SMALL + 1), dtype=np.int64) | sign
+        for start in range(first, last + 1, 1 << 23):
+            b = np.arange(start, min(start + (1 << 23), last + 1), dtype=np.int64) | sign
             xs = b.astype(np.uint32).view(np.float32)
             got = xs.copy()
             tanh_inplace(got)
-            assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
+            count += np.count_nonzero(bits(got) != bits(glibc_tanh(xs)))
+    return count
+
+
+def test_tanh_reference_every_float_of_the_float32_range():
+    """Every float32 in [2^-13, 2^-4] (both signs, ~150M), where the lane kernel computes
+    in float32. (Checked offline: all 2^32 patterns.)"""
+    assert _mismatches_with_glibc(IDENT, SMALL) == 0
 
 
 def test_tanh_reference_every_float_of_the_float64_range():
     """Every float32 in [2^-4, 9.1] (both signs, ~120M), where the lane kernel computes in
-    float64 (its exp polynomial by Estrin's scheme), in blocks to bound the memory."""
-    for sign in (0, 0x80000000):
-        for start in range(SMALL, SAT + 1, 1 << 23):
-            b = np.arange(start, min(start + (1 << 23), SAT + 1), dtype=np.int64) | sign
-            xs = b.astype(np.uint32).view(np.float32)
-            got = xs.copy()
-            tanh_inplace(got)
-            assert np.count_nonzero(bits(got) != bits(glibc_tanh(xs))) == 0
+    float64 (its exp polynomial by Estrin's scheme)."""
+    assert _mismatches_with_glibc(SMALL, SAT) == 0
 
 
 def test_tanh_numpy_float64_is_the_reference_tanh():
