@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import importlib
+import os
 import sys
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
@@ -113,9 +114,17 @@ def entry() -> None:
     together about a quarter of a short command's time (1.4 s of a one-genome
     ``develop``). Objects alive when the command's work starts, or when it returns, are
     frozen (``gc.freeze``): no later collection scans them; the work itself runs with
-    the collector on as usual."""
+    the collector on as usual. Output into a pipe closed early (``morphoplast ... | head``)
+    ends the command quietly, as other command-line tools do."""
     gc.disable()
-    code = main()
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # the reader is gone: point stdout at devnull so the interpreter's own flush at
+        # exit does not raise again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = 1
     gc.freeze()
     sys.exit(code)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gc
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -110,3 +111,19 @@ def test_the_console_entry_keeps_exit_codes_and_output(tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and "nope" in bad.stderr
+
+
+def test_the_console_entry_ends_quietly_when_its_reader_is_gone():
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to the pipe now fails (EPIPE)
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "morphoplast.runs.cli", "--help"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    finally:
+        os.close(write_end)
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr
