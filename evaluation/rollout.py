@@ -74,6 +74,7 @@ N_STATS = 6
 
 _NEG_ZERO = F32(-0.0)
 _NEG_ZERO_BITS = np.int32(-0x80000000)
+_ALL_ON = np.int32(-1)  # commit_update's mask where every lane updates
 
 
 @numba.njit(inline="always", **_JIT)
@@ -272,6 +273,15 @@ def _rule_value(rule, p, h, w0, eta, lam, decay32, eta32):
     return rule(p, h, w0, eta, lam)
 
 
+@numba.njit(inline="always", **_JIT)
+def _update_lane(rule, p_block, h_block, w_block, absd, i, w0, eta, lam, decay32, eta32, on):
+    """The rule on (edge, lane) slot i of a block, committed where ``on`` (see
+    ``commit_update``)."""
+    p = p_block[i]
+    p_new = _rule_value(rule, p, h_block[i], w0, eta, lam, decay32, eta32)
+    p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
+
+
 @numba.njit(**_LEAF_JIT)
 def _update_block(
     rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd, factors
@@ -297,28 +307,20 @@ def _update_block(
         decay32[j] = F32(1.0 - l_lam[j])
         eta32[j] = F32(l_eta[j])
         all_on = all_on and l_upd[j] != 0
-    if all_on:  # the common case, without the selects (which LLVM makes a masked store,
-        for k in range(n_edges):  # microcoded and slow on AMD cores)
-            w0k = w0[k]
+    # Two loops, so that the common case (every lane updates) commits with a constant
+    # mask, whose selects LLVM folds away: with the lanes' mask it makes them a masked
+    # store, microcoded and slow on AMD cores.
+    if all_on:
+        for k in range(n_edges):
             for j in range(lanes):
-                i = k * LANES + j
-                p = p_block[i]
-                p_new = _rule_value(rule, p, h_block[i], w0k, l_eta[j], l_lam[j], decay32[j],
-                                    eta32[j])  # fmt: skip
-                delta = p_new - p
-                p_block[i] = p_new
-                w_block[i] = w_block[i] + delta
-                absd[i] = abs(delta)
+                _update_lane(rule, p_block, h_block, w_block, absd, k * LANES + j, w0[k],
+                             l_eta[j], l_lam[j], decay32[j], eta32[j], _ALL_ON)  # fmt: skip
     else:
         for k in range(n_edges):
-            w0k = w0[k]
             for j in range(lanes):
-                i = k * LANES + j
-                p = p_block[i]
-                p_new = _rule_value(rule, p, h_block[i], w0k, l_eta[j], l_lam[j], decay32[j],
-                                    eta32[j])  # fmt: skip
                 on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
-                p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
+                _update_lane(rule, p_block, h_block, w_block, absd, k * LANES + j, w0[k],
+                             l_eta[j], l_lam[j], decay32[j], eta32[j], on)  # fmt: skip
     lanes_column_sums(change, absd, 0, n_edges)
 
 

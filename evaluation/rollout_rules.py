@@ -32,7 +32,17 @@ from .controller import (
     lanes_row_flags,
 )
 from .controller.intrinsics import _LANE_SHIFT, fma_f32
-from .rollout import DW1, DW2, LENGTH, N_STATS, PHASE1, PHASE1_LENGTH, TOTAL, commit_update
+from .rollout import (
+    _ALL_ON,
+    DW1,
+    DW2,
+    LENGTH,
+    N_STATS,
+    PHASE1,
+    PHASE1_LENGTH,
+    TOTAL,
+    commit_update,
+)
 
 F32 = np.float32
 _NEG_ZERO = F32(-0.0)
@@ -119,12 +129,14 @@ def update_block_for(kernel, n_theta: int):
     lane_row = _lane_row(n_theta)
 
     @numba.njit(inline="always", error_model="numpy")
-    def rule_at(
-        p, e_block, i, h_block, a_row, b_row, q_row, w_block, w0, thinking_steps, l_eta, l_lam,
-        lane_theta, tag, l_mr, l_mn, l_c, j
+    def update_at(
+        p_block, e_block, i, h_block, a_row, b_row, q_row, w_block, absd, w0, thinking_steps,
+        l_eta, l_lam, lane_theta, tag, l_mr, l_mn, l_c, j, on
     ):
-        """The rule's new p of (edge, lane) i = (k, j), its eligibility stored, clipped to
-        w_max (a select: w_max = inf never clips)."""
+        """The rule on (edge, lane) i = (k, j): its eligibility stored, its new p clipped to
+        w_max (a select: w_max = inf never clips), committed where ``on``
+        (``rollout.commit_update``)."""
+        p = p_block[i]
         p_new, e_new = inlined(
             p, e_block[i], h_block[i], a_row[j], b_row[j], q_row[j], w_block[i], w0,
             thinking_steps, l_eta[j], l_lam[j], lane_row(lane_theta, j), tag, l_mr[j], l_mn[j]
@@ -132,7 +144,8 @@ def update_block_for(kernel, n_theta: int):
         e_block[i] = e_new
         c = F32(l_c[j])
         wc = w0 + p_new
-        return c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
+        p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
+        p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
 
     @numba.njit(**_JIT)
     def update_block(
@@ -170,26 +183,21 @@ def update_block_for(kernel, n_theta: int):
             a_row = SA[xo + pre : xo + pre + LANES]
             b_row = SB[xo + post : xo + post + LANES]
             q_row = SQ[xo + post : xo + post + LANES]
-            if all_on:
+            if all_on:  # a constant mask, whose selects LLVM folds away
                 for j in range(lanes):
-                    i = k * LANES + j
-                    p = p_block[i]
-                    p_new = rule_at(
-                        p, e_block, i, h_block, a_row, b_row, q_row, w_block, w0, thinking_steps,
-                        l_eta, l_lam, lane_theta, tag, l_mr, l_mn, l_c, j
+                    update_at(
+                        p_block, e_block, k * LANES + j, h_block, a_row, b_row, q_row, w_block,
+                        absd, w0, thinking_steps, l_eta, l_lam, lane_theta, tag, l_mr, l_mn,
+                        l_c, j, _ALL_ON
                     )
-                    delta = p_new - p
-                    p_block[i], w_block[i], absd[i] = p_new, w_block[i] + delta, abs(delta)
             else:
                 for j in range(lanes):
-                    i = k * LANES + j
-                    p = p_block[i]
-                    p_new = rule_at(
-                        p, e_block, i, h_block, a_row, b_row, q_row, w_block, w0, thinking_steps,
-                        l_eta, l_lam, lane_theta, tag, l_mr, l_mn, l_c, j
-                    )
                     on = -np.int32(l_upd[j])  # all ones where the rule is on, else 0
-                    p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
+                    update_at(
+                        p_block, e_block, k * LANES + j, h_block, a_row, b_row, q_row, w_block,
+                        absd, w0, thinking_steps, l_eta, l_lam, lane_theta, tag, l_mr, l_mn,
+                        l_c, j, on
+                    )
         lanes_column_sums(change, absd, 0, n_edges)
 
     return update_block
