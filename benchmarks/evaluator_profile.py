@@ -51,20 +51,28 @@ def _time_iterations(ops, meta, W, X, Y, FX, FY, reps):
     return Y[0]
 
 
+_REFILL = 4  # _time_tanh's passes per fresh copy of the pre-activations
+
+
 @numba.njit(cache=True)
 def _time_tanh(Y, Z, n, reps):
+    """reps passes of the tanh over the n rows of Y, in place, from a fresh copy of Z every
+    _REFILL passes: a few tanh of tanh keep each row in its range (the copy would otherwise
+    be a third of the time measured, and its subtraction as noisy as the difference)."""
     acc = 0
-    for _ in range(reps):
-        Y[: Z.size] = Z
+    for rep in range(reps):
+        if rep % _REFILL == 0:
+            Y[: Z.size] = Z
         for r in range(n):
             acc |= lanes_tanh(Y, r * LANES)
     return acc
 
 
 @numba.njit(cache=True)
-def _time_copy(Y, Z, reps):  # the refill of _time_tanh's input, subtracted
-    for _ in range(reps):
-        Y[: Z.size] = Z
+def _time_copy(Y, Z, reps):  # the refills of _time_tanh, subtracted
+    for rep in range(reps):
+        if rep % _REFILL == 0:
+            Y[: Z.size] = Z
     return Y[0]
 
 
@@ -108,6 +116,25 @@ def _cpu(fn, *args, reps_arg: int) -> float:
         fn(*args, reps_arg)
         best = min(best, time.process_time() - t0)
     return best / reps_arg
+
+
+def _interleaved(timings: dict, rounds: int = 7) -> dict:
+    """{name: CPU seconds per repetition} of ``timings`` = {name: (fn, args, reps)}, each
+    measured once per round in turn (after a warm call), as the median over the rounds of
+    its share of the round's first timing, times that timing's median. This VM's speed
+    drifts by up to 1.6x within seconds: parts timed at different moments could disagree
+    by more than the differences taken of them (a negative sum once)."""
+    for fn, args, _ in timings.values():
+        fn(*args, 1)
+    per_round = {name: [] for name in timings}
+    for _ in range(rounds):
+        for name, (fn, args, reps) in timings.items():
+            t0 = time.process_time()
+            fn(*args, reps)
+            per_round[name].append((time.process_time() - t0) / reps)
+    first = np.asarray(next(iter(per_round.values())))
+    scale = float(np.median(first))
+    return {name: float(np.median(np.asarray(v) / first)) * scale for name, v in per_round.items()}
 
 
 def recorded_states(net, episodes, plan, w0, samples: int = LANES):
@@ -169,20 +196,26 @@ def breakdown(net, episodes, points) -> dict:
     H = aligned_zeros(max(e, 1) * LANES, F32)
 
     reps = max(1, int(2e7 / max(1, e * LANES)))
-    iteration = _cpu(_time_iterations, ops, meta, W, X.copy(), Y, FX, FY, reps_arg=reps)
-    tanh = _cpu(_time_tanh, Y, Z, n, reps_arg=reps) - _cpu(_time_copy, Y, Z, reps_arg=reps)
-    plain = _cpu(_time_think, ops, meta, edges, W, X.copy(), Y, FX, FY, H, T, False,
-                 reps_arg=max(1, reps // T))  # fmt: skip
-    traced = _cpu(_time_think, ops, meta, edges, W, X.copy(), Y, FX, FY, H, T, True,
-                  reps_arg=max(1, reps // T))  # fmt: skip
+    t = _interleaved({
+        "iteration": (_time_iterations, (ops, meta, W, X.copy(), Y, FX, FY), reps),
+        "tanh+copy": (_time_tanh, (Y, Z, n), reps),
+        "copy": (_time_copy, (Y, Z), reps),
+    })  # fmt: skip
+    iteration = t["iteration"]
+    tanh = min(max(t["tanh+copy"] - t["copy"], 0.0), iteration)
     eb = e * LANES
     P = aligned_zeros(eb, F32)
     Hs = (rng.normal(0, 0.5, eb)).astype(F32)
-    update = _cpu(
-        _time_update, W.copy(), P, Hs, w0, np.full(LANES, 0.01), np.full(LANES, 0.01),
-        np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32),
-        aligned_zeros(2 * LANES, F32), reps_arg=reps,
-    )  # fmt: skip
+    update_args = (W.copy(), P, Hs, w0, np.full(LANES, 0.01), np.full(LANES, 0.01),
+                   np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32),
+                   aligned_zeros(2 * LANES, F32))  # fmt: skip
+    think = (ops, meta, edges, W, X.copy(), Y, FX, FY, H, T)
+    t = _interleaved({
+        "plain": (_time_think, (*think, False), max(1, reps // T)),
+        "traced": (_time_think, (*think, True), max(1, reps // T)),
+        "update": (_time_update, update_args, reps),
+    })  # fmt: skip
+    plain, traced, update = t["plain"], t["traced"], t["update"]
     spec = episodes.spec
     states0, obs0 = episodes.starts
     params1, _, _ = episodes.physics
