@@ -217,18 +217,21 @@ def rollout_points_scalar(
 
 
 @numba.njit(**_LEAF_JIT)
-def _think_block(ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_steps, trace):
+def _think_block(
+    ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_steps, trace, shared_w=None
+):
     """T thinking iterations of one block (X -> Y -> X ...), with the trace if asked.
 
     FX, FY: magnitude flags of the rows of X and Y (``controller.lanes_row_flags``), which
-    pick the exact-and-fast multiply for products that may be subnormal.
+    pick the exact-and-fast multiply for products that may be subnormal. shared_w: the
+    weights w0 of a frozen batch, whose every lane has them (``lanes_iteration``).
     """
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)  # the inputs were just written
     if trace:
         H[ho : ho + n_edges * LANES] = 0.0
     for _ in range(thinking_steps):
-        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo, shared_w)
         if trace:  # H[k] += y[post] * x[pre], as the scalar kernel
             for k in range(n_edges):
                 o = ho + k * LANES
@@ -427,10 +430,15 @@ def _run_batch(
                 _think_block_fast(
                     ops, meta, W, b * WB, X, Y, b * XB, H, b * EB, thinking_steps, updates
                 )
-            else:
+            elif plastic:
                 _think_block(
                     ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
                     thinking_steps, updates
+                )
+            else:  # every lane has the weights w0
+                _think_block(
+                    ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
+                    thinking_steps, False, w0
                 )
         if thinking_steps % 2 == 1:
             X, Y = Y, X  # the final states are in Y

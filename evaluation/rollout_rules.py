@@ -287,9 +287,9 @@ def _run_batch_general(
                     ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
                     SA, SB, SQ, thinking_steps, sums
                 )
-            else:
+            else:  # frozen (or no edges): every lane has the weights w0
                 _think_plain(
-                    ops, meta, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, thinking_steps
+                    ops, meta, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, thinking_steps, w0
                 )
         if thinking_steps % 2 == 1:
             X, Y = Y, X
@@ -345,10 +345,11 @@ def _run_batch_general(
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _think_plain(ops, meta, W, wo, X, Y, xo, FX, FY, fo, thinking_steps):
+def _think_plain(ops, meta, W, wo, X, Y, xo, FX, FY, fo, thinking_steps, w0):
+    """T thinking iterations of a frozen block, whose every lane has the weights w0."""
     lanes_row_flags(X, xo, meta[0], FX, fo)
     for _ in range(thinking_steps):
-        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo, w0)
         X, Y = Y, X
         FX, FY = FY, FX
 

@@ -713,6 +713,11 @@ def _iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
 
 
 @njit(cache=True)
+def _iteration_shared(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, w):
+    lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, w)
+
+
+@njit(cache=True)
 def _row_flags(X, xo, n, F, fo):
     lanes_row_flags(X, xo, n, F, fo)
 
@@ -723,18 +728,24 @@ def _one_vector_rows(plan, w, X, Y):
         matvec_tanh(plan, w, X[r], Y[r])
 
 
-def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3):
-    """Run ``iterations`` lockstep iterations on LANES random states; compare every lane."""
+def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3, shared=False):
+    """Run ``iterations`` lockstep iterations on LANES random states; compare every lane.
+    shared: every lane has the weights w, given as ``shared_w`` (a frozen batch); where the
+    rows program runs, W is then all NaN, so that reading it would show."""
     plan = prepare_matvec(n, post, pre, dense_order=dense_order)
     prog = prepare_lanes(plan)
     wp = w[plan.edge_order]
     e, rows = plan.n_edges, prog.n_rows
     # states from +-10 down to subnormal (1e-42), products and sums of every kind
     X = (rng.normal(0, 1, (LANES, n)) * 10.0 ** rng.uniform(-42, 1, (LANES, n))).astype(F32)
-    # lanes get different weights too (as plastic lanes do)
+    # lanes get different weights too (as plastic lanes do), unless shared
     Wl = np.zeros((e + 1) * LANES, F32)
     w_lanes = (wp[:, None] * rng.uniform(0.5, 1.5, (e, LANES))).astype(F32)
+    if shared:
+        w_lanes = np.repeat(wp[:, None], LANES, axis=1)
     Wl[: e * LANES] = w_lanes.ravel()
+    if shared and prog.meta[19] >= 0:  # the rows program: it must read w, not W
+        Wl[:] = np.nan
     A = np.zeros(rows * LANES, F32)
     B = np.full(rows * LANES, np.nan, F32)  # scratch rows may hold anything...
     B[prog.meta[3] * LANES : (prog.meta[3] + 1) * LANES] = 0.0  # ...but ZERO is zero
@@ -743,7 +754,10 @@ def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3):
     _row_flags(A, 0, n, FA, 0)
     ref = X.copy()
     for _ in range(iterations):
-        _iteration(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0)
+        if shared:
+            _iteration_shared(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0, wp)
+        else:
+            _iteration(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0)
         A, B, FA, FB = B, A, FB, FA
         flags_again = np.zeros(rows, np.uint8)
         _row_flags(A, 0, n, flags_again, 0)
@@ -773,6 +787,17 @@ def test_lanes_equal_the_one_vector_controller_sequential_and_empty():
         post, pre = keys // n, keys % n
         w = rng.normal(0, 1, e).astype(np.float32)
         _lanes_vs_one_vector(rng, n, post, pre, w)
+        _lanes_vs_one_vector(rng, n, post, pre, w, shared=True)  # a frozen batch's weights
+
+
+def test_lanes_with_shared_weights_every_n():
+    # the shared weights of a frozen batch on every plan kind (only the rows program reads
+    # them; the other forms read W, which then holds them in every lane)
+    rng = np.random.default_rng(23)
+    for n in [1, 7, 33, 100, 255]:
+        for kind in ("sparse", "rows", "dense"):
+            post, pre, w = _random_network(rng, n, kind)
+            _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=True, shared=True)
 
 
 def test_lane_program_prunes_the_reduction_tree():

@@ -300,49 +300,79 @@ def _switch_on_count(b, n, straight, looped):
     b.position_at_end(done)
 
 
-@intrinsic
-def lanes_row_sum(typingctx, y, yo, w, wo, x, xo, ops, k, n):
+def _row_sum_intrinsic(name: str, doc: str, shared: bool):
+    """``lanes_row_sum``, or with ``shared`` ``lanes_row_sum_shared``: their codegen differs
+    only in how an edge's weight is loaded."""
+
+    def row_sum(typingctx, y, yo, w, wo, x, xo, ops, k, n):
+        _check_lane_arrays(y, w, x)
+        _check_ops(name, ops)
+        i = types.intp
+        sig = types.void(y, i, w, i, x, i, ops, i, i)
+
+        def codegen(context, builder, signature, args):
+            b, i64 = builder, ir.IntType(64)
+            y_, yo_, w_, wo_, x_, xo_, ops_, k_, n_ = args
+            ty_y, ty_w, ty_x, ty_ops = (signature.args[m] for m in (0, 2, 4, 6))
+            words = context.make_array(ty_ops)(context, b, value=ops_).data
+            w_data = context.make_array(ty_w)(context, b, value=w_).data
+
+            def weight(j):  # edge j's weights of the LANES lanes
+                if shared:  # one weight for every lane: one scalar load, broadcast
+                    wj = b.load(b.gep(w_data, [b.add(wo_, j)]), align=4)
+                    return b.shuffle_vector(
+                        b.insert_element(ir.Constant(_VF, ir.Undefined), wj, ir.Constant(i64, 0)),
+                        ir.Constant(_VF, ir.Undefined),
+                        ir.Constant(ir.VectorType(ir.IntType(32), LANES), [0] * LANES),
+                    )
+                at = b.add(wo_, b.mul(j, ir.Constant(i64, LANES)))
+                return b.load(_lane_ptr(context, b, ty_w, w_, at), align=4)
+
+            def add_edge(j, total):  # total + round(w_j * x[xo + ops[k + j]])
+                pre = b.sext(b.load(b.gep(words, [b.add(k_, j)])), i64)
+                xv = b.load(_lane_ptr(context, b, ty_x, x_, b.add(xo_, pre)), align=4)
+                return b.fadd(total, b.fmul(weight(j), xv))
+
+            def store(total):
+                b.store(total, _lane_ptr(context, b, ty_y, y_, yo_), align=4)
+
+            def straight(count):
+                total = _vf(0.0)  # the row's sum starts at +0, as the one-vector kernel's
+                for j in range(count):
+                    total = add_edge(ir.Constant(i64, j), total)
+                store(total)
+
+            def looped():
+                total = cgutils.alloca_once_value(b, _vf(0.0))
+                with cgutils.for_range(b, n_) as loop:
+                    b.store(add_edge(loop.index, b.load(total)), total)
+                store(b.load(total))
+
+            _switch_on_count(b, n_, straight, looped)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    row_sum.__name__ = row_sum.__qualname__ = name
+    row_sum.__doc__ = doc
+    return intrinsic(row_sum)
+
+
+lanes_row_sum = _row_sum_intrinsic(
+    "lanes_row_sum",
     """y[yo] = (((+0 + round(w[wo] x[xo + ops[k]])) + round(w[wo + LANES] x[xo + ops[k+1]]))
     + ...) over n edges, per lane: the MULADD chain of one sequential row, its sum kept in
     registers. A switch on n jumps to straight-line code for n up to ``_UNROLLED`` (rows
-    listed by count make the jump predictable), a loop beyond."""
-    _check_lane_arrays(y, w, x)
-    _check_ops("lanes_row_sum", ops)
-    i = types.intp
-    sig = types.void(y, i, w, i, x, i, ops, i, i)
-
-    def codegen(context, builder, signature, args):
-        b, i64 = builder, ir.IntType(64)
-        y_, yo_, w_, wo_, x_, xo_, ops_, k_, n_ = args
-        ty_y, ty_w, ty_x, ty_ops = (signature.args[m] for m in (0, 2, 4, 6))
-        words = context.make_array(ty_ops)(context, b, value=ops_).data
-
-        def add_edge(j, total):  # total + round(w[wo + j LANES] * x[xo + ops[k + j]])
-            pre = b.sext(b.load(b.gep(words, [b.add(k_, j)])), i64)
-            xv = b.load(_lane_ptr(context, b, ty_x, x_, b.add(xo_, pre)), align=4)
-            at = b.add(wo_, b.mul(j, ir.Constant(i64, LANES)))
-            wv = b.load(_lane_ptr(context, b, ty_w, w_, at), align=4)
-            return b.fadd(total, b.fmul(wv, xv))
-
-        def store(total):
-            b.store(total, _lane_ptr(context, b, ty_y, y_, yo_), align=4)
-
-        def straight(count):
-            total = _vf(0.0)  # the row's sum starts at +0, as the one-vector kernel's
-            for j in range(count):
-                total = add_edge(ir.Constant(i64, j), total)
-            store(total)
-
-        def looped():
-            total = cgutils.alloca_once_value(b, _vf(0.0))
-            with cgutils.for_range(b, n_) as loop:
-                b.store(add_edge(loop.index, b.load(total)), total)
-            store(b.load(total))
-
-        _switch_on_count(b, n_, straight, looped)
-        return context.get_dummy_value()
-
-    return sig, codegen
+    listed by count make the jump predictable), a loop beyond.""",
+    shared=False,
+)
+lanes_row_sum_shared = _row_sum_intrinsic(
+    "lanes_row_sum_shared",
+    """``lanes_row_sum`` where every lane has the same weights, w[wo + j] for edge j (a frozen
+    batch): a scalar load and a broadcast per edge instead of a row of LANES weights (one
+    memory operation in three of the sum's, and the weights' cache footprint / LANES).""",
+    shared=True,
+)
 
 
 def _lanes_codegen(emit, n_operands):
@@ -541,7 +571,7 @@ def lanes_muladd_guarded(flags, risky, d, do, a, ao, b, bo, c, co):
 
 
 @njit(inline="always", **_JIT)
-def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
+def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, shared_w=None):
     """One thinking iteration of LANES state vectors: Y[0:N rows] = tanh(W @ X) per lane.
 
     ops, meta: ``LaneProgram.ops`` / ``.meta``; W, X, Y: float32 arrays holding
@@ -550,9 +580,11 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
     Y must not be X. FX[fo + r]: magnitude flags of X's row r (``lanes_row_flags``);
     FY[fo + r] receives those of the new state. A program given ``rows`` writes those rows
     of Y only; a sequential plan's runs its rows program where products are plain.
+    shared_w: float32[E], given when every lane has the weights w (a frozen batch): the rows
+    program then reads them, not W (``lanes_row_sum_shared``); the other forms read W.
     """
     if not SLOW_SUBNORMALS and meta[_M_ROWS_AT] >= 0:
-        _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo)
+        _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w)
         return
     k = 0
     for _ in range(meta[_M_FMA_FIRST]):  # c = ZERO: the accumulator is +0
@@ -600,14 +632,19 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
 
 
 @njit(**_LEAF_JIT)  # not inlined, like _tanh_listed_rows
-def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo):
+def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w):
     """``lanes_iteration`` by the rows program: each computed row's sum in registers
-    (``lanes_row_sum``), then their tanh (the same bits as the instruction sections:
-    each row's chain in the same order, from the same +0)."""
+    (``lanes_row_sum``, or ``lanes_row_sum_shared`` on ``shared_w``, a compile-time choice),
+    then their tanh (the same bits as the instruction sections: each row's chain in the
+    same order, from the same +0)."""
     k = meta[_M_ROWS_AT]
     for _ in range(meta[_M_ROWS_COMPUTED]):
         row, first, count = ops[k], ops[k + 1], ops[k + 2]
-        lanes_row_sum(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count)
+        if shared_w is None:
+            lanes_row_sum(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count)
+        else:
+            edge = first >> _LANE_SHIFT
+            lanes_row_sum_shared(Y, yo + row, shared_w, edge, X, xo, ops, k + 3, count)
         k += 3 + count
     listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]  # the list precedes the rows program
     _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo)
