@@ -41,6 +41,7 @@ from morphoplast.evaluation.controller import (
     tanh_reference,
     uses_sequential_sum,
 )
+from morphoplast.evaluation.controller import lanes as lanes_module
 from morphoplast.evaluation.controller.blas import sgemv_t_row
 from morphoplast.evaluation.controller.intrinsics import fma_f32
 from numba import njit
@@ -798,6 +799,34 @@ def test_lanes_with_shared_weights_every_n():
         for kind in ("sparse", "rows", "dense"):
             post, pre, w = _random_network(rng, n, kind)
             _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=True, shared=True)
+
+
+def test_rows_only_program_is_the_general_ones_rows(monkeypatch):
+    # where subnormal products are fast a sequential plan's program skips the instruction
+    # sections, which only the subnormal-safe kernels run: the same buffers, computed rows,
+    # rows program and trace edges as the general builder's (here made to build them all)
+    rng = np.random.default_rng(24)
+    for n, e in [(256, 300), (400, 1100), (420, 5000), (333, 1), (300, 0)]:
+        keys = rng.choice(n * n, size=e, replace=False)
+        post, pre = keys // n, keys % n
+        plan = prepare_matvec(n, post, pre)
+        for rows in (None, rows_reaching(n, post, pre, [0, n - 1])):
+            p = plan if rows is None else restrict_plan(plan, rows)
+            monkeypatch.setattr(lanes_module, "SLOW_SUBNORMALS", False)
+            short = prepare_lanes(p, rows)
+            monkeypatch.setattr(lanes_module, "SLOW_SUBNORMALS", True)
+            full = prepare_lanes(p, rows)
+            rows_at = lanes_module._M_ROWS_AT
+            assert short.meta[rows_at] >= 0 and full.meta[rows_at] == -1
+            assert np.array_equal(short.meta[:5], full.meta[:5])  # N, E, rows, ZERO, TMP
+            computed = int(full.meta[lanes_module._M_ROWS_COMPUTED])
+            assert short.meta[lanes_module._M_ROWS_COMPUTED] == computed
+            listed = short.ops[short.meta[rows_at] - computed : short.meta[rows_at]]
+            assert np.array_equal(listed, full.ops[full.ops.size - computed :])
+            keep = np.ones(n, bool) if rows is None else rows
+            words = lanes_module._rows_program(p.post.astype(np.int64), p.pre, keep)
+            assert np.array_equal(short.ops[short.meta[rows_at] :], words)
+            assert np.array_equal(short.edges, full.edges)
 
 
 def test_lane_program_prunes_the_reduction_tree():

@@ -128,6 +128,10 @@ def prepare_lanes(plan: MatvecPlan, rows: np.ndarray | None = None) -> LaneProgr
         raise ValueError("rows must be a bool array of the N neurons covering every edge's post")
     slot = code[_HEADER : _HEADER + 2 * e : 2].astype(np.int64)
     pre = code[_HEADER + 1 : _HEADER + 2 * e : 2].astype(np.int64)
+    edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
+    edges = edges.astype(np.int32).ravel()
+    if mode == MODE_SEQUENTIAL and not SLOW_SUBNORMALS:
+        return _rows_only_program(n, e, slot, pre, computed, edges)
     k_main = np.arange(e_main)  # edges summed in lane chains (the rest: sgemv_t's C tail)
     if mode == MODE_SEQUENTIAL:  # one chain per row, in plan (= ascending pre) order
         row, lane = slot, np.zeros(e, np.int64)
@@ -245,8 +249,23 @@ def prepare_lanes(plan: MatvecPlan, rows: np.ndarray | None = None) -> LaneProgr
         rows_at = ops.size
         ops = np.concatenate([ops, _rows_program(row, pre, computed)])
     meta = np.array([n, e, n_rows, zero, tmp, *counts, rows_at], dtype=np.int64)
-    edges = np.stack([plan.post.astype(np.int64), plan.pre.astype(np.int64)], axis=1) * LANES
-    return LaneProgram(meta, ops, edges.astype(np.int32).ravel())
+    return LaneProgram(meta, ops, edges)
+
+
+def _rows_only_program(n, e, row, pre, computed, edges) -> LaneProgram:
+    """``prepare_lanes`` of a sequential plan where subnormal products are fast: there
+    ``lanes_iteration`` runs only the rows program, so the instruction sections (whose
+    building was half of a GA evaluation's set-up) are left empty. A sequential plan has
+    one chain per row, so no extra rows: the buffers hold the N rows, ZERO and TMP."""
+    if e and (row.max() >= 2**31 // LANES or pre.max() >= 2**31 // LANES):
+        raise ValueError("network too large for the lockstep program's int32 offsets")
+    n_computed = int(np.count_nonzero(computed))
+    listed = np.flatnonzero(computed) * LANES
+    ops = np.concatenate([listed, _rows_program(row, pre, computed)]).astype(np.int32)
+    meta = np.zeros(20, dtype=np.int64)
+    meta[[_M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP]] = n, e, n + 2, n, n + 1
+    meta[_M_ROWS_COMPUTED], meta[_M_ROWS_AT] = n_computed, listed.size
+    return LaneProgram(meta, ops, edges)
 
 
 def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.ndarray:
