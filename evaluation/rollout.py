@@ -14,8 +14,9 @@ Two kernels compute the same statistics:
   operations of one episode (the results are the same bits). When an episode ends its
   lane is refilled with the last running episode (``_move_lane``), so finished
   episodes cost nothing further and the blocks stay full. Frozen points (no
-  plasticity) run as their own batch, without the Hebbian trace or the update.
-  With ``fast`` it runs the opt-in fast form of the controller (``controller.fast``: not
+  plasticity) run as their own batch, without the Hebbian trace or the update, every
+  lane reading the one set of weights; OFF->ON points resume their frozen episodes at
+  the switch (``_phase1_snapshot``). With ``fast`` it runs the opt-in fast form of the controller (``controller.fast``: not
   the reference's bits) on the same bookkeeping, physics and rule.
 * ``rollout_points_scalar`` runs one episode at a time with the one-vector controller.
 
@@ -75,6 +76,8 @@ N_STATS = 6
 _NEG_ZERO = F32(-0.0)
 _NEG_ZERO_BITS = np.int32(-0x80000000)
 _ALL_ON = np.int32(-1)  # commit_update's mask where every lane updates
+# _run_batch's use of the phase-1 snapshot: none, record it, record it and stop, resume
+_NONE, _RECORD, _RECORD_ONLY, _RESUME = range(4)
 
 
 @numba.njit(inline="always", **_JIT)
@@ -328,6 +331,44 @@ def _update_block(
 
 
 @numba.njit(**_JIT)
+def _in_batch(batch, plastic, resumed):
+    """Whether a point runs in ``rollout_points``' batch 0 (frozen), 1 (plastic, from the
+    reset) or 2 (OFF->ON, from the phase-1 snapshot)."""
+    if batch == 0:
+        return not plastic
+    return plastic and (resumed == (batch == 2))
+
+
+@numba.njit(**_JIT)
+def _phase1_snapshot(mode, point, n_seeds, n, states0, obs0):
+    """(point, alive, X, states, obs, acc, mode): the state of ``point``'s episodes at the
+    end of phase 1, per seed, for ``_run_batch`` (``_record_phase1`` fills it; alive: not
+    ended by then)."""
+    return (
+        point, np.zeros(n_seeds, dtype=np.bool_), np.zeros((n_seeds, n), dtype=F32),
+        np.zeros((n_seeds, states0.shape[1])), np.zeros((n_seeds, obs0.shape[1]), dtype=F32),
+        np.zeros((n_seeds, N_STATS)), mode,
+    )
+
+
+@numba.njit(**_JIT)
+def _record_phase1(snap, ids, n_seeds, active, done, X, XB, n, states, obs, acc):
+    """Record the snapshot point's running episodes (see ``_phase1_snapshot``)."""
+    snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc, _ = snap
+    for q in range(active):
+        point, seed = divmod(ids[q], n_seeds)
+        if point != snap_point:
+            continue
+        snap_alive[seed] = not done[q]
+        snap_states[seed] = states[q]
+        snap_obs[seed] = obs[q]
+        snap_acc[seed] = acc[q]
+        base = (q // LANES) * XB + q % LANES
+        for r in range(n):
+            snap_X[seed, r] = X[base + r * LANES]
+
+
+@numba.njit(**_JIT)
 def _move_lane(
     src, dst, n_rows_state, n_edges, plastic, X, W, P, ETA, LAM, UPD, XB, WB, EB, ids, offon,
     states, obs, acc
@@ -357,10 +398,19 @@ def _move_lane(
 def _run_batch(
     rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, act_low,
-    act_high, stats, fast
+    act_high, stats, fast, snap
 ):
     """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``.
-    fast: the network is a ``controller.fast`` program, else a ``prepare_lanes`` one."""
+    fast: the network is a ``controller.fast`` program, else a ``prepare_lanes`` one.
+
+    snap: the phase-1 snapshot (``_phase1_snapshot``). Its mode RECORD: a frozen batch
+    records its point's episodes at the end of step ``switch_step - 1`` (ONLY: and stops
+    there); RESUME: a plastic batch of OFF->ON episodes starts from it at ``switch_step``
+    (until then such an episode is the frozen one)."""
+    snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc, mode = snap
+    resume = mode == _RESUME
+    t_first = switch_step if resume else 1
+    last_step = switch_step - 1 if mode == _RECORD_ONLY else max_steps
     n_seeds = states0.shape[0]
     n = meta[0]
     n_edges = meta[1]
@@ -408,9 +458,16 @@ def _run_batch(
         ETA[q] = etas[point]
         LAM[q] = decays[point]
         UPD[q] = not offon[q]
+        if resume:  # the frozen episode's state at the end of phase 1
+            states[q] = snap_states[seed]
+            obs[q] = snap_obs[seed]
+            acc[q] = snap_acc[seed]
+            base = (q // LANES) * XB + q % LANES
+            for r in range(n):
+                X[base + r * LANES] = snap_X[seed, r]
     done = np.zeros(slots, dtype=np.bool_)
 
-    for t in range(1, max_steps + 1):
+    for t in range(t_first, last_step + 1):
         if active == 0:
             break
         in_phase2 = t >= switch_step
@@ -472,6 +529,8 @@ def _run_batch(
                         acc[q, DW2] += change[q % LANES] / n_edges
                     elif not offon[q]:
                         acc[q, DW1] += change[q % LANES] / n_edges
+        if (mode == _RECORD or mode == _RECORD_ONLY) and t == switch_step - 1:
+            _record_phase1(snap, ids, n_seeds, active, done, X, XB, n, states, obs, acc)
         # finished episodes: report, then refill their slots from the end
         q = 0
         while q < active:
@@ -500,27 +559,63 @@ def rollout_points(
 
     meta, ops, edges: ``prepare_lanes`` of the network's plan, w0: float32 weights in plan
     order; or, with ``fast``, a ``controller.prepare_fast`` program and the weights in its
-    order (the opt-in fast backend). Plastic and frozen points run as two lockstep batches.
+    order (the opt-in fast backend). Frozen and plastic points run as lockstep batches;
+    plastic OFF->ON points, whose phase 1 is the frozen episode's (no update, no trace),
+    as a third one that starts at the switch from the frozen episodes' states then (an
+    OFF->ON grid of 22 CartPole points: 1.4-1.6x less time, the same bits).
     """
     n_seeds = states0.shape[0]
-    for plastic in (False, True):
+    # OFF->ON episodes are their frozen ones until the switch: with a phase 1, they start
+    # from the frozen episodes' states at its end (the frozen point's, or a run of phase
+    # 1 alone when there is none), not from the reset.
+    off_on = np.zeros(etas.size, dtype=np.bool_)
+    for i in range(etas.size):
+        off_on[i] = plastic_points[i] and protocols[i] == OFF_ON
+    shared = off_on.any() and 2 <= switch_step <= max_steps and n_seeds > 0
+    frozen_point = -1
+    for i in range(etas.size):
+        if not plastic_points[i] and frozen_point < 0:
+            frozen_point = i
+    source, source_point = stats, frozen_point  # where the frozen episodes' stats land
+    snap = _phase1_snapshot(_NONE, -1, 0, 0, states0, obs0)
+    if shared and frozen_point >= 0:
+        snap = _phase1_snapshot(_RECORD, frozen_point, n_seeds, meta[0], states0, obs0)
+    elif shared:  # phase 1 alone, on the first OFF->ON point's seeds
+        source, source_point = np.zeros_like(stats), np.argmax(off_on)
+        snap = _phase1_snapshot(_RECORD_ONLY, source_point, n_seeds, meta[0], states0, obs0)
+        _run_batch(
+            rule, False, source_point * n_seeds + np.arange(n_seeds), code, meta, ops, edges,
+            w0, inputs, outputs, thinking_steps, etas, decays, protocols, states0, obs0,
+            params1, params2, switch_step, max_steps, act_low, act_high, source, fast, snap
+        )
+    for batch in range(3):  # frozen, plastic from the reset, OFF->ON from the snapshot
         count = 0
         for i in range(etas.size):
-            if plastic_points[i] == plastic:
+            if _in_batch(batch, plastic_points[i], off_on[i] and shared):
                 count += n_seeds
         if count == 0:
             continue
         ids = np.empty(count, dtype=np.int64)
         m = 0
         for i in range(etas.size):
-            if plastic_points[i] == plastic:
+            if _in_batch(batch, plastic_points[i], off_on[i] and shared):
                 for s in range(n_seeds):
+                    if batch == 2 and not snap[1][s]:  # ended in phase 1: the frozen stats
+                        stats[i, s] = source[source_point, s]
+                        continue
                     ids[m] = i * n_seeds + s
                     m += 1
+        if m == 0:
+            continue
+        batch_snap = _phase1_snapshot(_NONE, -1, 0, 0, states0, obs0)
+        if batch == 0:
+            batch_snap = snap
+        elif batch == 2:
+            batch_snap = (snap[0], snap[1], snap[2], snap[3], snap[4], snap[5], _RESUME)
         _run_batch(
-            rule, plastic, ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
-            etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps,
-            act_low, act_high, stats, fast
+            rule, batch > 0, ids[:m], code, meta, ops, edges, w0, inputs, outputs,
+            thinking_steps, etas, decays, protocols, states0, obs0, params1, params2,
+            switch_step, max_steps, act_low, act_high, stats, fast, batch_snap
         )
 
 

@@ -256,6 +256,33 @@ def test_compiled_rollout_equals_the_gymnasium_oracle(case):
     np.testing.assert_allclose(fast.dw2_sum, slow.dw2_sum, rtol=1e-5, atol=1e-12)
 
 
+def test_off_on_episodes_resumed_from_phase_one_equal_the_plain_kernel():
+    # OFF->ON episodes start from the frozen episodes' state at the end of phase 1 (the
+    # frozen point's, or a run of phase 1 alone): every statistic as the plain kernel's,
+    # which runs them from the reset; weak networks end in phase 1, strong ones run on
+    def fields(ev):
+        return [ev.rewards, ev.phase1_rewards, ev.lengths, ev.phase1_lengths, ev.dw1_sum,
+                ev.dw2_sum]  # fmt: skip
+
+    records = load_golden("cartpole_networks")
+    weak = [r for r in records if r["stratum"] == "weak"][:2]
+    strong = [r for r in records if r["stratum"] != "weak"][:3]
+    episodes = Episodes("cartpole", seeds=range(42, 54), variant="heavy_pole", switch_step=40)
+    mixed = Points([0.0, -0.05, 0.03, 0.02, -0.1], [0.0, 0.01, 0.0, 0.0, 0.01],
+                   [OFF_ON, OFF_ON, OFF_ON, 0, OFF_ON])  # fmt: skip
+    no_frozen = Points([-0.05, 0.03], [0.01, 0.0], [OFF_ON, OFF_ON])
+    ended_in_phase1 = 0
+    for record in weak + strong:
+        net = Network.from_record(record, 4, 2)
+        for points in (mixed, no_frozen):
+            lanes = evaluate(net, episodes, points)
+            plain = evaluate(net, episodes, points, backend="scalar")
+            for got, want in zip(fields(lanes), fields(plain), strict=True):
+                assert np.array_equal(got, want)
+            ended_in_phase1 += int((lanes.lengths < 39).sum())
+    assert ended_in_phase1 > 0
+
+
 def test_frozen_points_are_computed_once_and_shared():
     net = Network.from_record(load_golden("cartpole_networks")[0], 4, 2)
     points = Points([0.0, 0.0, -0.01, 0.0], [0.0, 0.1, 0.01, 0.01], [0, 0, 0, OFF_ON])
