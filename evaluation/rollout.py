@@ -332,30 +332,21 @@ def _update_block(
 
 
 @numba.njit(**_JIT)
-def _in_batch(batch, plastic, resumed):
-    """Whether a point runs in ``rollout_points``' batch 0 (frozen), 1 (plastic, from the
-    reset) or 2 (OFF->ON, from the phase-1 snapshot)."""
-    if batch == 0:
-        return not plastic
-    return plastic and (resumed == (batch == 2))
-
-
-@numba.njit(**_JIT)
-def _phase1_snapshot(mode, point, n_seeds, n, states0, obs0):
-    """(point, alive, X, states, obs, acc, mode): the state of ``point``'s episodes at the
-    end of phase 1, per seed, for ``_run_batch`` (``_record_phase1`` fills it; alive: not
-    ended by then)."""
+def _phase1_snapshot(point, n_seeds, n, states0, obs0):
+    """(point, alive, X, states, obs, acc): the state of ``point``'s episodes at the end of
+    phase 1, per seed, for ``_run_batch`` (``_record_phase1`` fills it; alive: not ended
+    by then)."""
     return (
         point, np.zeros(n_seeds, dtype=np.bool_), np.zeros((n_seeds, n), dtype=F32),
         np.zeros((n_seeds, states0.shape[1])), np.zeros((n_seeds, obs0.shape[1]), dtype=F32),
-        np.zeros((n_seeds, N_STATS)), mode,
+        np.zeros((n_seeds, N_STATS)),
     )
 
 
 @numba.njit(**_JIT)
 def _record_phase1(snap, ids, n_seeds, active, done, X, XB, n, states, obs, acc):
     """Record the snapshot point's running episodes (see ``_phase1_snapshot``)."""
-    snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc, _ = snap
+    snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc = snap
     for q in range(active):
         point, seed = divmod(ids[q], n_seeds)
         if point != snap_point:
@@ -399,16 +390,16 @@ def _move_lane(
 def _run_batch(
     rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, act_low,
-    act_high, stats, fast, snap
+    act_high, stats, fast, snap, mode
 ):
     """All episodes ``episode_ids`` (point * n_seeds + seed) in lockstep; fills ``stats``.
     fast: the network is a ``controller.fast`` program, else a ``prepare_lanes`` one.
 
-    snap: the phase-1 snapshot (``_phase1_snapshot``). Its mode RECORD: a frozen batch
-    records its point's episodes at the end of step ``switch_step - 1`` (ONLY: and stops
-    there); RESUME: a plastic batch of OFF->ON episodes starts from it at ``switch_step``
-    (until then such an episode is the frozen one)."""
-    snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc, mode = snap
+    snap: the phase-1 snapshot (``_phase1_snapshot``), used as ``mode`` says. RECORD: a
+    frozen batch records its point's episodes at the end of step ``switch_step - 1``
+    (RECORD_ONLY: and stops there); RESUME: a plastic batch of OFF->ON episodes starts
+    from it at ``switch_step`` (until then such an episode is the frozen one)."""
+    snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc = snap
     resume = mode == _RESUME
     t_first = switch_step if resume else 1
     last_step = switch_step - 1 if mode == _RECORD_ONLY else max_steps
@@ -573,50 +564,47 @@ def rollout_points(
     for i in range(etas.size):
         off_on[i] = plastic_points[i] and protocols[i] == OFF_ON
     shared = off_on.any() and 2 <= switch_step <= max_steps and n_seeds > 0
+    batch_of = np.zeros(etas.size, dtype=np.int64)  # 0 frozen, 1 plastic from the reset,
+    for i in range(etas.size):  # 2 OFF->ON from the snapshot
+        batch_of[i] = 2 if off_on[i] and shared else (1 if plastic_points[i] else 0)
     frozen_point = -1
     for i in range(etas.size):
-        if not plastic_points[i] and frozen_point < 0:
+        if batch_of[i] == 0 and frozen_point < 0:
             frozen_point = i
     source, source_point = stats, frozen_point  # where the frozen episodes' stats land
-    snap = _phase1_snapshot(_NONE, -1, 0, 0, states0, obs0)
+    snap = _phase1_snapshot(-1, 0, 0, states0, obs0)
+    record = _NONE  # what the frozen batch does with the snapshot
     if shared and frozen_point >= 0:
-        snap = _phase1_snapshot(_RECORD, frozen_point, n_seeds, meta[0], states0, obs0)
+        snap = _phase1_snapshot(frozen_point, n_seeds, meta[0], states0, obs0)
+        record = _RECORD
     elif shared:  # phase 1 alone, on the first OFF->ON point's seeds
         source, source_point = np.zeros_like(stats), np.argmax(off_on)
-        snap = _phase1_snapshot(_RECORD_ONLY, source_point, n_seeds, meta[0], states0, obs0)
+        snap = _phase1_snapshot(source_point, n_seeds, meta[0], states0, obs0)
         _run_batch(
             rule, False, source_point * n_seeds + np.arange(n_seeds), code, meta, ops, edges,
             w0, inputs, outputs, thinking_steps, etas, decays, protocols, states0, obs0,
-            params1, params2, switch_step, max_steps, act_low, act_high, source, fast, snap
+            params1, params2, switch_step, max_steps, act_low, act_high, source, fast, snap,
+            _RECORD_ONLY
         )
-    for batch in range(3):  # frozen, plastic from the reset, OFF->ON from the snapshot
-        count = 0
-        for i in range(etas.size):
-            if _in_batch(batch, plastic_points[i], off_on[i] and shared):
-                count += n_seeds
-        if count == 0:
-            continue
-        ids = np.empty(count, dtype=np.int64)
+    for batch in range(3):
+        ids = np.empty(n_seeds * np.count_nonzero(batch_of == batch), dtype=np.int64)
         m = 0
         for i in range(etas.size):
-            if _in_batch(batch, plastic_points[i], off_on[i] and shared):
-                for s in range(n_seeds):
-                    if batch == 2 and not snap[1][s]:  # ended in phase 1: the frozen stats
-                        stats[i, s] = source[source_point, s]
-                        continue
-                    ids[m] = i * n_seeds + s
-                    m += 1
+            if batch_of[i] != batch:
+                continue
+            for s in range(n_seeds):
+                if batch == 2 and not snap[1][s]:  # ended in phase 1: the frozen stats
+                    stats[i, s] = source[source_point, s]
+                    continue
+                ids[m] = i * n_seeds + s
+                m += 1
         if m == 0:
             continue
-        batch_snap = _phase1_snapshot(_NONE, -1, 0, 0, states0, obs0)
-        if batch == 0:
-            batch_snap = snap
-        elif batch == 2:
-            batch_snap = (snap[0], snap[1], snap[2], snap[3], snap[4], snap[5], _RESUME)
         _run_batch(
             rule, batch > 0, ids[:m], code, meta, ops, edges, w0, inputs, outputs,
             thinking_steps, etas, decays, protocols, states0, obs0, params1, params2,
-            switch_step, max_steps, act_low, act_high, stats, fast, batch_snap
+            switch_step, max_steps, act_low, act_high, stats, fast, snap,
+            (record, _NONE, _RESUME)[batch]
         )
 
 

@@ -709,13 +709,8 @@ def test_controller_loop_matches_numpy_reference():
 
 
 @njit(cache=True)
-def _iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
-    lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo)
-
-
-@njit(cache=True)
-def _iteration_shared(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, w):
-    lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, w)
+def _iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, shared_w=None):
+    lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, shared_w)
 
 
 @njit(cache=True)
@@ -745,7 +740,7 @@ def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3, s
     if shared:
         w_lanes = np.repeat(wp[:, None], LANES, axis=1)
     Wl[: e * LANES] = w_lanes.ravel()
-    if shared and prog.meta[19] >= 0:  # the rows program: it must read w, not W
+    if shared and prog.meta[lanes_module._M_ROWS_AT] >= 0:  # the rows program reads w, not W
         Wl[:] = np.nan
     A = np.zeros(rows * LANES, F32)
     B = np.full(rows * LANES, np.nan, F32)  # scratch rows may hold anything...
@@ -755,10 +750,7 @@ def _lanes_vs_one_vector(rng, n, post, pre, w, dense_order=None, iterations=3, s
     _row_flags(A, 0, n, FA, 0)
     ref = X.copy()
     for _ in range(iterations):
-        if shared:
-            _iteration_shared(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0, wp)
-        else:
-            _iteration(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0)
+        _iteration(prog.ops, prog.meta, Wl, 0, A, 0, B, 0, FA, FB, 0, wp if shared else None)
         A, B, FA, FB = B, A, FB, FA
         flags_again = np.zeros(rows, np.uint8)
         _row_flags(A, 0, n, flags_again, 0)

@@ -262,7 +262,7 @@ def _rows_only_program(n, e, row, pre, computed, edges) -> LaneProgram:
     n_computed = int(np.count_nonzero(computed))
     listed = np.flatnonzero(computed) * LANES
     ops = np.concatenate([listed, _rows_program(row, pre, computed)]).astype(np.int32)
-    meta = np.zeros(20, dtype=np.int64)
+    meta = np.zeros(_M_ROWS_AT + 1, dtype=np.int64)
     meta[[_M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP]] = n, e, n + 2, n, n + 1
     meta[_M_ROWS_COMPUTED], meta[_M_ROWS_AT] = n_computed, listed.size
     return LaneProgram(meta, ops, edges)
