@@ -77,9 +77,9 @@ def _time_copy(Y, Z, reps):  # the refills of _time_tanh, subtracted
 
 
 @numba.njit(cache=True)
-def _time_think(ops, meta, edges, W, X, Y, FX, FY, H, T, trace, reps):
+def _time_think(ops, meta, edges, W, X, Y, Z, FX, FY, H, T, trace, reps):
     for _ in range(reps):
-        _think_block(ops, meta, edges, W, 0, X, Y, 0, FX, FY, 0, H, 0, T, trace)
+        _think_block(ops, meta, edges, W, 0, X, Y, Z, 0, FX, FY, 0, H, 0, T, trace)
     return H[0]
 
 
@@ -209,7 +209,7 @@ def breakdown(net, episodes, points) -> dict:
     update_args = (W.copy(), P, Hs, w0, np.full(LANES, 0.01), np.full(LANES, 0.01),
                    np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32),
                    aligned_zeros(2 * LANES, F32))  # fmt: skip
-    think = (ops, meta, edges, W, X.copy(), Y, FX, FY, H, T)
+    think = (ops, meta, edges, W, X.copy(), Y, aligned_zeros(rows * LANES, F32), FX, FY, H, T)
     t = _interleaved({
         "plain": (_time_think, (*think, False), max(1, reps // T)),
         "traced": (_time_think, (*think, True), max(1, reps // T)),

@@ -53,11 +53,20 @@ from .controller import (
     fma_f32,
     lanes_column_sums,
     lanes_iteration,
+    lanes_muladd,
+    lanes_muladd2,
     lanes_muladd_guarded,
     lanes_row_flags,
     matvec_tanh,
 )
-from .controller.intrinsics import _JIT, _LANE_SHIFT, _LEAF_JIT, _bits_f32, _f32_bits
+from .controller.intrinsics import (
+    _JIT,
+    _LANE_SHIFT,
+    _LEAF_JIT,
+    SLOW_SUBNORMALS,
+    _bits_f32,
+    _f32_bits,
+)
 
 F32 = np.float32
 
@@ -222,18 +231,26 @@ def rollout_points_scalar(
 
 @numba.njit(**_LEAF_JIT)
 def _think_block(
-    ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, thinking_steps, trace, shared_w=None
+    ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, thinking_steps, trace,
+    shared_w=None
 ):
-    """T thinking iterations of one block (X -> Y -> X ...), with the trace if asked.
+    """T thinking iterations of one block (X -> Y -> X ...), with the trace if asked; the
+    final states are in X (T even) or Y (T odd).
 
-    FX, FY: magnitude flags of the rows of X and Y (``controller.lanes_row_flags``), which
-    pick the exact-and-fast multiply for products that may be subnormal. shared_w: the
-    weights w0 of a frozen batch, whose every lane has them (``lanes_iteration``).
+    Z: a third state buffer of one block (offset 0, its ZERO row zero), for the trace's
+    paired form (``_think_block_paired``). FX, FY: magnitude flags of the rows of X and Y
+    (``controller.lanes_row_flags``), which pick the exact-and-fast multiply for products
+    that may be subnormal. shared_w: the weights w0 of a frozen batch, whose every lane
+    has them (``lanes_iteration``).
     """
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)  # the inputs were just written
     if trace:
         H[ho : ho + n_edges * LANES] = 0.0
+    if trace and not SLOW_SUBNORMALS:
+        _think_block_paired(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
+                            thinking_steps)  # fmt: skip
+        return
     for _ in range(thinking_steps):
         lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo, shared_w)
         if trace:  # H[k] += y[post] * x[pre], as the scalar kernel
@@ -244,6 +261,43 @@ def _think_block(
                 lanes_muladd_guarded(flags, 7, H, o, Y, xo + post, X, xo + pre, H, o)
         X, Y = Y, X
         FX, FY = FY, FX
+
+
+@numba.njit(inline="always", **_LEAF_JIT)
+def _think_block_paired(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T):
+    """``_think_block``'s traced iterations two at a time, where subnormal products are
+    plain (no flags to read): with three state buffers (S[t-1], S[t], S[t+1]) each edge's
+    trace takes both iterations' products in one ``lanes_muladd2``, h = (h + S[t][post]
+    S[t-1][pre]) + S[t+1][post] S[t][pre], the scalar kernel's two roundings in its order,
+    with one load and one store of h instead of two (the trace loop is bound by its loads
+    and stores). The flags are written, never read (SLOW_SUBNORMALS is False). The final
+    states are then copied where ``_think_block`` leaves them if they are not there."""
+    n, n_edges = meta[0], meta[1]
+    A, B, C = X, Y, Z  # S[t-1], S[t], S[t+1]
+    ao, bo, co = xo, xo, 0
+    a, b, c = 0, 1, 2  # which buffer each is: 0 X, 1 Y, 2 Z
+    for _ in range(T // 2):
+        lanes_iteration(ops, meta, W, wo, A, ao, B, bo, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, B, bo, C, co, FX, FY, fo)
+        for k in range(n_edges):
+            o = ho + k * LANES
+            post, pre = edges[2 * k], edges[2 * k + 1]
+            lanes_muladd2(H, o, H, o, B, bo + post, A, ao + pre, C, co + post, B, bo + pre)
+        A, B, C = C, A, B
+        ao, bo, co = co, ao, bo
+        a, b, c = c, a, b
+    if T % 2:
+        lanes_iteration(ops, meta, W, wo, A, ao, B, bo, FX, FY, fo)
+        for k in range(n_edges):
+            o = ho + k * LANES
+            post, pre = edges[2 * k], edges[2 * k + 1]
+            lanes_muladd(H, o, B, bo + post, A, ao + pre, H, o)
+        A, ao, a = B, bo, b
+    # where _think_block leaves the final states: X (T even) or Y (T odd)
+    if a != T % 2:
+        D = Y if T % 2 else X
+        for i in range(n * LANES):
+            D[xo + i] = A[ao + i]
 
 
 @numba.njit(**_LEAF_JIT)
@@ -421,6 +475,7 @@ def _run_batch(
             W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
     X = aligned_zeros(n_blocks * XB, F32)
     Y = aligned_zeros(n_blocks * XB, F32)
+    Z = aligned_zeros(XB, F32)  # a third state buffer of one block (_think_block_paired)
     FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)  # row magnitude flags of X and Y
     FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
     nb_plastic = n_blocks if trace else 0
@@ -481,13 +536,13 @@ def _run_batch(
                 )
             elif plastic:
                 _think_block(
-                    ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
-                    thinking_steps, updates
+                    ops, meta, edges, W, b * WB, X, Y, Z, b * XB, FX, FY, b * n_rows, H,
+                    b * EB, thinking_steps, updates
                 )
             else:  # every lane has the weights w0
                 _think_block(
-                    ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
-                    thinking_steps, False, w0
+                    ops, meta, edges, W, b * WB, X, Y, Z, b * XB, FX, FY, b * n_rows, H,
+                    b * EB, thinking_steps, False, w0
                 )
         if thinking_steps % 2 == 1:
             X, Y = Y, X  # the final states are in Y

@@ -44,6 +44,7 @@ from morphoplast.evaluation.controller import (
 from morphoplast.evaluation.controller import lanes as lanes_module
 from morphoplast.evaluation.controller.blas import sgemv_t_row
 from morphoplast.evaluation.controller.intrinsics import fma_f32
+from morphoplast.evaluation.rollout import _think_block_paired
 from numba import njit
 
 F32 = np.float32
@@ -999,6 +1000,60 @@ def test_lockstep_rollout_equals_scalar_rollout_on_random_networks(case):
     lengths = fast[..., 2]
     if task == "cartpole" and e:
         assert len(np.unique(lengths)) > 3  # episodes really end at different steps
+
+
+@njit(cache=True)
+def _traced_one_at_a_time(ops, meta, edges, W, X, Y, FX, FY, H, T):
+    """T iterations and the Hebbian trace H[k] += y[post] * x[pre] after each (spec
+    section 4's order), two buffers; the final states in X (T even) or Y (T odd)."""
+    H[:] = 0.0
+    for _ in range(T):
+        lanes_iteration(ops, meta, W, 0, X, 0, Y, 0, FX, FY, 0)
+        for k in range(meta[1]):
+            o, post, pre = k * LANES, edges[2 * k], edges[2 * k + 1]
+            lanes_muladd(H, o, Y, post, X, pre, H, o)
+        X, Y = Y, X
+        FX, FY = FY, FX
+
+
+@njit(cache=True)
+def _traced_in_pairs(ops, meta, edges, W, X, Y, Z, FX, FY, H, T):
+    H[:] = 0.0
+    _think_block_paired(ops, meta, edges, W, 0, X, Y, Z, 0, FX, FY, 0, H, 0, T)
+
+
+def test_the_trace_two_iterations_at_a_time_is_the_trace_of_each():
+    """``_think_block_paired`` (three state buffers, both iterations' trace products in
+    one ``lanes_muladd2``) against an iteration at a time: the same trace bits and final
+    states, where ``_think_block`` leaves them, for every T mod 6 (the three buffers'
+    rotation: the final states copied back or already in place), on BLAS-order and
+    sequential plans, states from +-10 down to subnormal."""
+    rng = np.random.default_rng(31)
+    networks = [
+        (n, *_random_network(rng, n, kind)) for n in (5, 100) for kind in ("sparse", "rows")
+    ]
+    keys = rng.choice(300 * 300, size=900, replace=False)  # a sequential plan
+    networks.append((300, keys // 300, keys % 300, rng.normal(0, 0.3, 900).astype(F32)))
+    for n, post, pre, w in networks:
+        plan = prepare_matvec(n, post, pre, dense_order=True)
+        prog = prepare_lanes(plan)
+        rows, e = prog.n_rows, plan.n_edges
+        W = np.zeros((e + 1) * LANES, F32)
+        W[: e * LANES] = (w[plan.edge_order][:, None] * rng.uniform(0.5, 1.5, (e, LANES))).ravel()
+        start = np.zeros(rows * LANES, F32)
+        x = rng.normal(0, 1, (n, LANES)) * 10.0 ** rng.uniform(-42, 1, (n, LANES))
+        start[: n * LANES] = x.astype(F32).ravel()
+        for T in range(1, 8):
+            got = [start.copy(), np.zeros_like(start), np.zeros_like(start)]
+            want = [start.copy(), np.zeros_like(start)]
+            H_got, H_want = np.zeros(max(e, 1) * LANES, F32), np.ones(max(e, 1) * LANES, F32)
+            flags = [np.zeros(rows, np.uint8) for _ in range(4)]
+            _traced_in_pairs(prog.ops, prog.meta, prog.edges, W, *got, *flags[:2], H_got, T)
+            _traced_one_at_a_time(prog.ops, prog.meta, prog.edges, W, *want, *flags[2:], H_want, T)
+            assert np.array_equal(bits(H_got), bits(H_want)), (n, e, T)
+            final = got[T % 2][: n * LANES]
+            assert np.array_equal(bits(final), bits(want[T % 2][: n * LANES])), (n, e, T)
+            assert e == 0 or np.any(H_got != 0), (n, e, T)  # a trace to compare
 
 
 def test_lockstep_rollout_equals_scalar_rollout_on_golden_networks():

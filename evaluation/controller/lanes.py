@@ -520,6 +520,24 @@ lanes_muladd_exact = _lanes_op3(
     "``lanes_muladd``, the same bits, fast on subnormal operands",
     lambda b, x, y, z: b.fadd(z, _emit_mul_exact(b, x, y)),
 )
+
+
+@intrinsic
+def lanes_muladd2(typingctx, d, do, c, co, a1, ao1, b1, bo1, a2, ao2, b2, bo2):
+    """d = (c + round(a1 * b1)) + round(a2 * b2) per lane: two ``lanes_muladd`` in a row
+    (the same bits), every operand loaded first and d stored once. The Hebbian trace of
+    two thinking iterations, which would otherwise store and reload each edge's trace
+    between them (the compiler cannot keep it in a register: it cannot tell that the
+    states read between them are not the trace)."""
+    _check_lane_arrays(d, c, a1, b1, a2, b2)
+    i = types.intp
+
+    def emit(b, c_, x1, y1, x2, y2):
+        return b.fadd(b.fadd(c_, _emit_mul(b, x1, y1)), _emit_mul(b, x2, y2))
+
+    return types.void(d, i, c, i, a1, i, b1, i, a2, i, b2, i), _lanes_codegen(emit, 5)
+
+
 lanes_fma_first = _lanes_op2(
     "lanes_fma_first",
     "d = fma(a, b, +0) per lane (a chain's first FMA, its accumulator +0)",
