@@ -209,7 +209,7 @@ def breakdown(net, episodes, points) -> dict:
     update_args = (W.copy(), P, Hs, w0, np.full(LANES, 0.01), np.full(LANES, 0.01),
                    np.ones(LANES, np.uint8), e, np.zeros(LANES), aligned_zeros(eb, F32),
                    aligned_zeros(2 * LANES, F32))  # fmt: skip
-    think = (ops, meta, edges, W, X.copy(), Y, aligned_zeros(rows * LANES, F32), FX, FY, H, T)
+    think = (ops, meta, edges, W, X.copy(), Y, aligned_zeros(3 * rows * LANES, F32), FX, FY, H, T)
     t = _interleaved({
         "plain": (_time_think, (*think, False), max(1, reps // T)),
         "traced": (_time_think, (*think, True), max(1, reps // T)),

@@ -55,6 +55,7 @@ from .controller import (
     lanes_iteration,
     lanes_muladd,
     lanes_muladd2,
+    lanes_muladd4,
     lanes_muladd_guarded,
     lanes_row_flags,
     matvec_tanh,
@@ -237,19 +238,19 @@ def _think_block(
     """T thinking iterations of one block (X -> Y -> X ...), with the trace if asked; the
     final states are in X (T even) or Y (T odd).
 
-    Z: a third state buffer of one block (offset 0, its ZERO row zero), for the trace's
-    paired form (``_think_block_paired``). FX, FY: magnitude flags of the rows of X and Y
-    (``controller.lanes_row_flags``), which pick the exact-and-fast multiply for products
-    that may be subnormal. shared_w: the weights w0 of a frozen batch, whose every lane
-    has them (``lanes_iteration``).
+    Z: three more state buffers of one block each (offsets 0, XB, 2 XB, their ZERO rows
+    zero), for the trace's grouped form (``_think_block_grouped``). FX, FY: magnitude
+    flags of the rows of X and Y (``controller.lanes_row_flags``), which pick the
+    exact-and-fast multiply for products that may be subnormal. shared_w: the weights w0
+    of a frozen batch, whose every lane has them (``lanes_iteration``).
     """
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)  # the inputs were just written
     if trace:
         H[ho : ho + n_edges * LANES] = 0.0
     if trace and not SLOW_SUBNORMALS:
-        _think_block_paired(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
-                            thinking_steps)  # fmt: skip
+        _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
+                             thinking_steps)  # fmt: skip
         return
     for _ in range(thinking_steps):
         lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo, shared_w)
@@ -264,40 +265,57 @@ def _think_block(
 
 
 @numba.njit(inline="always", **_LEAF_JIT)
-def _think_block_paired(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T):
-    """``_think_block``'s traced iterations two at a time, where subnormal products are
-    plain (no flags to read): with three state buffers (S[t-1], S[t], S[t+1]) each edge's
-    trace takes both iterations' products in one ``lanes_muladd2``, h = (h + S[t][post]
-    S[t-1][pre]) + S[t+1][post] S[t][pre], the scalar kernel's two roundings in its order,
-    with one load and one store of h instead of two (the trace loop is bound by its loads
-    and stores). The flags are written, never read (SLOW_SUBNORMALS is False). The final
-    states are then copied where ``_think_block`` leaves them if they are not there."""
-    n, n_edges = meta[0], meta[1]
-    A, B, C = X, Y, Z  # S[t-1], S[t], S[t+1]
-    ao, bo, co = xo, xo, 0
-    a, b, c = 0, 1, 2  # which buffer each is: 0 X, 1 Y, 2 Z
-    for _ in range(T // 2):
-        lanes_iteration(ops, meta, W, wo, A, ao, B, bo, FX, FY, fo)
-        lanes_iteration(ops, meta, W, wo, B, bo, C, co, FX, FY, fo)
+def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T):
+    """``_think_block``'s traced iterations four (then two, then one) at a time, where
+    subnormal products are plain (no flags to read): with five state buffers (S[t-1] ..
+    S[t+3]: X, Y and Z's three blocks) each edge's trace takes the four iterations'
+    products in one ``lanes_muladd4``, h = (((h + S[t][post] S[t-1][pre]) + S[t+1][post]
+    S[t][pre]) + ...), the scalar kernel's roundings in its order, with one load and one
+    store of h instead of four (the trace loop is bound by its loads and stores). The flags
+    are written, never read (SLOW_SUBNORMALS is False). The final states are then copied
+    where ``_think_block`` leaves them if they are not there."""
+    n, n_edges, xb = meta[0], meta[1], meta[2] * LANES
+    # the ring of buffers S[t-1], S[t], ...: arrays, offsets, and which (0 X, 1 Y, 2.. Z)
+    A0, A1, A2, A3, A4 = X, Y, Z, Z, Z
+    o0, o1, o2, o3, o4 = xo, xo, 0, xb, 2 * xb
+    i0, i1, i2, i3, i4 = 0, 1, 2, 3, 4
+    for _ in range(T // 4):
+        lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, A2, o2, A3, o3, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, A3, o3, A4, o4, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = edges[2 * k], edges[2 * k + 1]
-            lanes_muladd2(H, o, H, o, B, bo + post, A, ao + pre, C, co + post, B, bo + pre)
-        A, B, C = C, A, B
-        ao, bo, co = co, ao, bo
-        a, b, c = c, a, b
+            lanes_muladd4(
+                H, o, H, o, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1, o1 + pre,
+                A3, o3 + post, A2, o2 + pre, A4, o4 + post, A3, o3 + pre
+            )  # fmt: skip
+        A0, A1, A2, A3, A4 = A4, A0, A1, A2, A3
+        o0, o1, o2, o3, o4 = o4, o0, o1, o2, o3
+        i0, i1, i2, i3, i4 = i4, i0, i1, i2, i3
+    if T % 4 >= 2:
+        lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
+        for k in range(n_edges):
+            o = ho + k * LANES
+            post, pre = edges[2 * k], edges[2 * k + 1]
+            lanes_muladd2(H, o, H, o, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1, o1 + pre)
+        A0, A1, A2 = A2, A0, A1
+        o0, o1, o2 = o2, o0, o1
+        i0, i1, i2 = i2, i0, i1
     if T % 2:
-        lanes_iteration(ops, meta, W, wo, A, ao, B, bo, FX, FY, fo)
+        lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = edges[2 * k], edges[2 * k + 1]
-            lanes_muladd(H, o, B, bo + post, A, ao + pre, H, o)
-        A, ao, a = B, bo, b
+            lanes_muladd(H, o, A1, o1 + post, A0, o0 + pre, H, o)
+        A0, o0, i0 = A1, o1, i1
     # where _think_block leaves the final states: X (T even) or Y (T odd)
-    if a != T % 2:
+    if i0 != T % 2:
         D = Y if T % 2 else X
         for i in range(n * LANES):
-            D[xo + i] = A[ao + i]
+            D[xo + i] = A0[o0 + i]
 
 
 @numba.njit(**_LEAF_JIT)
@@ -475,7 +493,7 @@ def _run_batch(
             W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
     X = aligned_zeros(n_blocks * XB, F32)
     Y = aligned_zeros(n_blocks * XB, F32)
-    Z = aligned_zeros(XB, F32)  # a third state buffer of one block (_think_block_paired)
+    Z = aligned_zeros(3 * XB, F32)  # three more state buffers of a block (_think_block_grouped)
     FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)  # row magnitude flags of X and Y
     FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
     nb_plastic = n_blocks if trace else 0

@@ -44,7 +44,7 @@ from morphoplast.evaluation.controller import (
 from morphoplast.evaluation.controller import lanes as lanes_module
 from morphoplast.evaluation.controller.blas import sgemv_t_row
 from morphoplast.evaluation.controller.intrinsics import fma_f32
-from morphoplast.evaluation.rollout import _think_block_paired
+from morphoplast.evaluation.rollout import _think_block_grouped
 from numba import njit
 
 F32 = np.float32
@@ -1017,17 +1017,18 @@ def _traced_one_at_a_time(ops, meta, edges, W, X, Y, FX, FY, H, T):
 
 
 @njit(cache=True)
-def _traced_in_pairs(ops, meta, edges, W, X, Y, Z, FX, FY, H, T):
+def _traced_in_groups(ops, meta, edges, W, X, Y, Z, FX, FY, H, T):
     H[:] = 0.0
-    _think_block_paired(ops, meta, edges, W, 0, X, Y, Z, 0, FX, FY, 0, H, 0, T)
+    _think_block_grouped(ops, meta, edges, W, 0, X, Y, Z, 0, FX, FY, 0, H, 0, T)
 
 
-def test_the_trace_two_iterations_at_a_time_is_the_trace_of_each():
-    """``_think_block_paired`` (three state buffers, both iterations' trace products in
-    one ``lanes_muladd2``) against an iteration at a time: the same trace bits and final
-    states, where ``_think_block`` leaves them, for every T mod 6 (the three buffers'
-    rotation: the final states copied back or already in place), on BLAS-order and
-    sequential plans, states from +-10 down to subnormal."""
+def test_the_trace_of_iterations_in_groups_is_the_trace_of_each():
+    """``_think_block_grouped`` (five state buffers, the trace products of four, then two
+    iterations in one ``lanes_muladd4`` / ``lanes_muladd2``) against an iteration at a
+    time: the same trace bits and final states, where ``_think_block`` leaves them, for T
+    up to 21 (every rotation of the ring with each remainder: the final states copied back
+    or already in place), on BLAS-order and sequential plans, states from +-10 down to
+    subnormal."""
     rng = np.random.default_rng(31)
     networks = [
         (n, *_random_network(rng, n, kind)) for n in (5, 100) for kind in ("sparse", "rows")
@@ -1043,12 +1044,12 @@ def test_the_trace_two_iterations_at_a_time_is_the_trace_of_each():
         start = np.zeros(rows * LANES, F32)
         x = rng.normal(0, 1, (n, LANES)) * 10.0 ** rng.uniform(-42, 1, (n, LANES))
         start[: n * LANES] = x.astype(F32).ravel()
-        for T in range(1, 8):
-            got = [start.copy(), np.zeros_like(start), np.zeros_like(start)]
+        for T in range(1, 22):
+            got = [start.copy(), np.zeros_like(start), np.zeros(3 * start.size, F32)]
             want = [start.copy(), np.zeros_like(start)]
             H_got, H_want = np.zeros(max(e, 1) * LANES, F32), np.ones(max(e, 1) * LANES, F32)
             flags = [np.zeros(rows, np.uint8) for _ in range(4)]
-            _traced_in_pairs(prog.ops, prog.meta, prog.edges, W, *got, *flags[:2], H_got, T)
+            _traced_in_groups(prog.ops, prog.meta, prog.edges, W, *got, *flags[:2], H_got, T)
             _traced_one_at_a_time(prog.ops, prog.meta, prog.edges, W, *want, *flags[2:], H_want, T)
             assert np.array_equal(bits(H_got), bits(H_want)), (n, e, T)
             final = got[T % 2][: n * LANES]

@@ -522,6 +522,13 @@ lanes_muladd_exact = _lanes_op3(
 )
 
 
+def _emit_trace_sum(b, c, *rows):
+    """(((c + round(r0 r1)) + round(r2 r3)) + ...): the trace's products in turn."""
+    for x, y in zip(rows[::2], rows[1::2], strict=True):
+        c = b.fadd(c, _emit_mul(b, x, y))
+    return c
+
+
 @intrinsic
 def lanes_muladd2(typingctx, d, do, c, co, a1, ao1, b1, bo1, a2, ao2, b2, bo2):
     """d = (c + round(a1 * b1)) + round(a2 * b2) per lane: two ``lanes_muladd`` in a row
@@ -531,11 +538,20 @@ def lanes_muladd2(typingctx, d, do, c, co, a1, ao1, b1, bo1, a2, ao2, b2, bo2):
     states read between them are not the trace)."""
     _check_lane_arrays(d, c, a1, b1, a2, b2)
     i = types.intp
+    return types.void(d, i, c, i, a1, i, b1, i, a2, i, b2, i), _lanes_codegen(_emit_trace_sum, 5)
 
-    def emit(b, c_, x1, y1, x2, y2):
-        return b.fadd(b.fadd(c_, _emit_mul(b, x1, y1)), _emit_mul(b, x2, y2))
 
-    return types.void(d, i, c, i, a1, i, b1, i, a2, i, b2, i), _lanes_codegen(emit, 5)
+@intrinsic
+def lanes_muladd4(
+    typingctx, d, do, c, co, a1, ao1, b1, bo1, a2, ao2, b2, bo2, a3, ao3, b3, bo3, a4, ao4, b4,
+    bo4
+):  # fmt: skip
+    """d = (((c + round(a1 * b1)) + round(a2 * b2)) + round(a3 * b3)) + round(a4 * b4) per
+    lane: ``lanes_muladd2`` for four thinking iterations' trace products."""
+    _check_lane_arrays(d, c, a1, b1, a2, b2, a3, b3, a4, b4)
+    i = types.intp
+    sig = types.void(d, i, c, i, a1, i, b1, i, a2, i, b2, i, a3, i, b3, i, a4, i, b4, i)
+    return sig, _lanes_codegen(_emit_trace_sum, 9)
 
 
 lanes_fma_first = _lanes_op2(
