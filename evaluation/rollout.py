@@ -16,9 +16,11 @@ Two kernels compute the same statistics:
   episodes cost nothing further and the blocks stay full. Frozen points (no
   plasticity) run as their own batch, without the Hebbian trace or the update, every
   lane reading the one set of weights; OFF->ON points resume their frozen episodes at
-  the switch (``_phase1_snapshot``). With ``fast`` it runs the opt-in fast form of the
-  controller (``controller.fast``: not the reference's bits) on the same bookkeeping,
-  physics and rule.
+  the switch (``_phase1_snapshot``). Where subnormal products are plain (AMD), the
+  Hebbian trace takes four thinking iterations' products at once, with one load and one
+  store of each edge's trace (``_think_block_grouped``). With ``fast`` it runs the opt-in
+  fast form of the controller (``controller.fast``: not the reference's bits) on the
+  same bookkeeping, physics and rule.
 * ``rollout_points_scalar`` runs one episode at a time with the one-vector controller.
 
 Both reach the task only through ``envs.twin_base`` (``env_act``: action readout and
