@@ -495,7 +495,8 @@ def _run_batch(
             W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
     X = aligned_zeros(n_blocks * XB, F32)
     Y = aligned_zeros(n_blocks * XB, F32)
-    Z = aligned_zeros(3 * XB, F32)  # three more state buffers of a block (_think_block_grouped)
+    # three more state buffers of a block, where the trace is grouped (_think_block_grouped)
+    Z = aligned_zeros(3 * XB if trace and not fast and not SLOW_SUBNORMALS else 0, F32)
     FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)  # row magnitude flags of X and Y
     FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
     nb_plastic = n_blocks if trace else 0
