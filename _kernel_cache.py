@@ -28,6 +28,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 KERNEL_PACKAGES = ("development", "envs", "evaluation", "plasticity")
+KERNEL_MODULES = ("_jit.py", "aot_build.py")  # how kernels are compiled and built ahead of time
 SETTINGS = ("MORPHOPLAST_SLOW_SUBNORMALS",)  # environment that changes the compiled code
 BASE_ENV = "MORPHOPLAST_NUMBA_CACHE_BASE"  # set once, inherited by child processes
 PREFIX = "morphoplast-numba-"
@@ -35,14 +36,17 @@ KEEP_SECONDS = 24 * 3600  # other digests' directories unused for longer are del
 
 
 def kernel_digest(root: Path = ROOT, environ: MutableMapping[str, str] = os.environ) -> str:
-    """blake2b of the kernel packages' .py files (paths and contents) and ``SETTINGS``."""
+    """blake2b of the kernel packages' and modules' .py files (paths and contents) and
+    ``SETTINGS``."""
     h = hashlib.blake2b(digest_size=12)
     for name in SETTINGS:
         h.update(f"{name}={environ.get(name)}\0".encode())
+    paths = [root / name for name in KERNEL_MODULES if (root / name).is_file()]
     for package in KERNEL_PACKAGES:
-        for path in sorted((root / package).rglob("*.py")):
-            h.update(str(path.relative_to(root)).encode() + b"\0")
-            h.update(path.read_bytes())
+        paths += sorted((root / package).rglob("*.py"))
+    for path in paths:
+        h.update(str(path.relative_to(root)).encode() + b"\0")
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 

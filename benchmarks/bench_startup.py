@@ -6,12 +6,15 @@ Wall time of fresh processes, best of ``--runs`` (the numba cache warm): the int
 alone, the imports under every command, the floor numba sets for any process that runs
 a compiled kernel (import, then its first cached kernel: numba builds its typing and
 lowering registries on that first call), and the two commands end to end on one valid
-published CartPole pool genome (``evaluate`` with one seed), as a user runs them.
+published CartPole pool genome (``evaluate`` with one seed), as a user runs them: on
+numba's JIT, and with their kernels built ahead of time (``morphoplast compile``, run
+here first; a command without a build for its kernels runs on the JIT).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -39,11 +42,12 @@ def stage_argv(code: str) -> list[str]:
     return ["-c", f"import gc; gc.disable(); {code}; gc.freeze()"]
 
 
-def best_seconds(argv: list[str], runs: int) -> float:
+def best_seconds(argv: list[str], runs: int, aot: bool = False) -> float:
+    env = os.environ | {"MORPHOPLAST_AOT": "1" if aot else "0"}
     best = float("inf")
     for _ in range(runs):
         start = time.perf_counter()
-        subprocess.run([sys.executable, *argv], check=True, capture_output=True)
+        subprocess.run([sys.executable, *argv], check=True, capture_output=True, env=env)
         best = min(best, time.perf_counter() - start)
     return best
 
@@ -65,13 +69,16 @@ def main() -> None:
         }  # fmt: skip
         for argv in commands.values():  # fill the numba cache outside the timing
             subprocess.run([sys.executable, *argv], check=True, capture_output=True)
+        subprocess.run([sys.executable, *command, "compile", "commands=[develop,evaluate]"],
+                       check=True, capture_output=True)  # fmt: skip
         print(f"start-up, best of {args.runs} fresh processes (wall time):")
         for label, code in STAGES.items():
             print(f"  {label}: {best_seconds(stage_argv(code), args.runs):.2f} s")
         for label, argv in commands.items():
-            seconds = best_seconds(argv, args.runs)
-            print(f"  {label}: {seconds:.2f} s (target {TARGET_SECONDS} s: "
-                  f"{seconds / TARGET_SECONDS:.1f}x it)")  # fmt: skip
+            for aot, how in ((False, "numba's JIT"), (True, "built ahead of time")):
+                seconds = best_seconds(argv, args.runs, aot)
+                print(f"  {label}, {how}: {seconds:.2f} s (target {TARGET_SECONDS} s: "
+                      f"{seconds / TARGET_SECONDS:.1f}x it)")  # fmt: skip
 
 
 if __name__ == "__main__":

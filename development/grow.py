@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from .._jit import njit
 from .genome import Genome, GenomeError, shuffled
 from .network import Connections
 from .reference import NEIGHBOURS, morphogen_roles
@@ -139,7 +139,7 @@ _ARRAY_FIELDS = (
 # (``_nrt=False``): otherwise a compiled function increments and decrements, atomically,
 # the count of every array it receives or slices, on every call. In the per-axon calls
 # that was 70% of development's time.
-@numba.njit(inline="always", cache=True)
+@njit(inline="always", cache=True)
 def wrap(i, n):
     """``i % n`` for -1 <= i <= n (a grid neighbour's index), without an integer division."""
     if i < 0:
@@ -149,7 +149,7 @@ def wrap(i, n):
     return i
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def secrete(M, progenitor, neuron, progenitor_rates, neuron_rates):
     n, X, Y = M.shape
     for k in range(n):
@@ -160,7 +160,7 @@ def secrete(M, progenitor, neuron, progenitor_rates, neuron_rates):
                 M[k, x, y] = min(1.0, M[k, x, y] + (a + b))
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def inhibit(M, inhibition):
     n, X, Y = M.shape
     for i in range(n):
@@ -172,7 +172,7 @@ def inhibit(M, inhibition):
                         M[i, x, y] = M[i, x, y] * (1.0 - c * M[j, x, y])
 
 
-@numba.njit(inline="always", cache=True)
+@njit(inline="always", cache=True)
 def _stencil(k, f0, f1, f2, c0, y, c2):
     """One cell of ``convolve_wrap`` (k: the kernel's 9 values, row by row): the terms in
     scipy's order (kernel row outer, column inner), from 0.0 (a -0 sum is +0, as in scipy)."""
@@ -189,7 +189,7 @@ def _stencil(k, f0, f1, f2, c0, y, c2):
     return s
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def convolve_wrap(field, kernel, out):
     """``scipy.signal.convolve2d(field, kernel, mode="same", boundary="wrap")``, same sum order."""
     X, Y = field.shape
@@ -205,7 +205,7 @@ def convolve_wrap(field, kernel, out):
             o[Y - 1] = _stencil(k, f0, f1, f2, 0, Y - 1, Y - 2)
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def diffuse(M, kernels, rate, scratch):
     n, X, Y = M.shape
     keep = 1.0 - rate
@@ -216,7 +216,7 @@ def diffuse(M, kernels, rate, scratch):
                 M[k, x, y] = keep * M[k, x, y] + rate * scratch[x, y]
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def divide(division, threshold, progenitor, neuron, position, counters, chosen):
     """chosen: int64[X * Y, 2] scratch. The grid is read before any cell is placed (the
     first loop only chooses), so "occupied" is the state at the start of the step."""
@@ -248,7 +248,7 @@ def divide(division, threshold, progenitor, neuron, position, counters, chosen):
             counters[0] = cell + 1
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len):
     X, Y = differentiation.shape
     for x in range(X):
@@ -262,7 +262,7 @@ def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len
                 axon_len[cell] = 1
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def connection_weight(Mw, sx, sy, tx, ty):
     """max(0.01, Mw/(1+d)) for a source at (sx, sy) and a target at (tx, ty), replaced by
     max(0.01, Mw/S) when the target's neighbourhood sum S > 0."""
@@ -284,7 +284,7 @@ def connection_weight(Mw, sx, sy, tx, ty):
     return max(0.01, Mw[tx, ty] / (1.0 + np.sqrt(dx * dx + dy * dy)))
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def with_event_room(events_src, events_tgt, events_w, used, room):
     """The event buffers, doubled until ``room`` more events fit after the ``used`` ones
     (grown here, once per step, so that ``grow_axons`` writes events without returning
@@ -301,7 +301,7 @@ def with_event_room(events_src, events_tgt, events_w, used, room):
     return src, tgt, w
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def axon_step(
     cell,
     guidance,
@@ -352,7 +352,7 @@ def axon_step(
     return 0
 
 
-@numba.njit(inline="always", cache=True)
+@njit(inline="always", cache=True)
 def write_event(k, cell, target, Mw, position, events_src, events_tgt, events_w):
     """Connection event ``k``: ``cell``'s axon reached neuron ``target``."""
     events_src[k] = cell
@@ -362,7 +362,7 @@ def write_event(k, cell, target, Mw, position, events_src, events_tgt, events_w)
     )
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def grow_axons(
     guidance,
     connect,
@@ -393,7 +393,7 @@ def grow_axons(
             counters[1] += 1
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def grow_axons_in_fixed_fields(
     n_steps,
     guidance,
@@ -496,7 +496,7 @@ def grow_axons_in_fixed_fields(
     return events_src, events_tgt, events_w
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)
 def same_bits(a, b):
     """Whether two C-contiguous arrays of one shape and 8-byte dtype hold the same bits."""
     x = a.reshape(-1).view(np.uint64)
@@ -507,7 +507,7 @@ def same_bits(a, b):
     return True
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def advance(
     n_steps,
     M,
@@ -621,7 +621,7 @@ def step(state: GridState, genome: Genome, n_steps: int = 1) -> GridState:
     return state
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def last_event_of_each_pair(source, target, n_ids):
     """Indices of the last event of every (source, target) pair, pairs ascending (ids in
     [0, n_ids)). With few ids for the events (a pool genome: some 100 ids, 7,000 events)

@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-import numba
 import numpy as np
+
+from .._jit import njit
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +127,7 @@ def hop_diameter(n: int, pre: np.ndarray, post: np.ndarray) -> int:
     return int(_bfs_diameter(n, starts, post[order]))
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _bfs_diameter(n, starts, targets):
     """max over sources of the BFS depth (CSR adjacency: targets[starts[i]:starts[i+1]]).
     The BFSs of 64 sources run at once, one bit each: ``reached[v]`` holds the sources

@@ -1,64 +1,61 @@
 """Environments: the real gymnasium tasks with mid-episode physics switches, and
-bit-exact numba twins of them for fast batched evaluation."""
+bit-exact numba twins of them for fast batched evaluation.
 
-from .physics import (
-    VARIANTS,
-    PhysicsModel,
-    PhysicsSwitch,
-    Variant,
-    apply_changes,
-    make_env,
-    physics_model,
-    resolve_variant,
-)
-from .tasks import STRATA, TASKS, FitnessScale, TaskSpec, load_tasks, task_spec, twin_tasks
-from .twin_base import Twin, env_act, register_twin
-from .twins import (
-    Rollout,
-    acrobot_observe,
-    acrobot_step,
-    cartpole_observe,
-    cartpole_step,
-    env_observe,
-    env_reward,
-    env_step,
-    initial_states,
-    params_for,
-    physics_phase,
-    rollout_actions,
-    variant_params,
-)
+The names below are imported from their modules on first use (PEP 562): a command that
+needs only the task table (``develop``: a task's input and output sizes) imports neither
+gymnasium nor numba.
+"""
 
-__all__ = [
-    "STRATA",
-    "TASKS",
-    "VARIANTS",
-    "PhysicsModel",
-    "PhysicsSwitch",
-    "Rollout",
-    "FitnessScale",
-    "TaskSpec",
-    "Twin",
-    "Variant",
-    "acrobot_observe",
-    "acrobot_step",
-    "apply_changes",
-    "cartpole_observe",
-    "cartpole_step",
-    "env_act",
-    "env_observe",
-    "env_reward",
-    "env_step",
-    "initial_states",
-    "load_tasks",
-    "make_env",
-    "params_for",
-    "physics_model",
-    "physics_phase",
-    "register_twin",
-    "resolve_variant",
-    "rollout_actions",
-    "task_spec",
-    "twin_tasks",
-    "variant_params",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_MODULE_OF = {
+    "VARIANTS": "physics",
+    "PhysicsModel": "physics",
+    "PhysicsSwitch": "physics",
+    "Variant": "physics",
+    "apply_changes": "physics",
+    "make_env": "physics",
+    "physics_model": "physics",
+    "resolve_variant": "physics",
+    "STRATA": "tasks",
+    "TASKS": "tasks",
+    "FitnessScale": "tasks",
+    "TaskSpec": "tasks",
+    "load_tasks": "tasks",
+    "task_spec": "tasks",
+    "twin_tasks": "tasks",
+    "Twin": "twin_base",
+    "env_act": "twin_base",
+    "register_twin": "twin_base",
+    "Rollout": "twins",
+    "acrobot_observe": "twins",
+    "acrobot_step": "twins",
+    "cartpole_observe": "twins",
+    "cartpole_step": "twins",
+    "env_observe": "twins",
+    "env_reward": "twins",
+    "env_step": "twins",
+    "initial_states": "twins",
+    "params_for": "twins",
+    "physics_phase": "twins",
+    "rollout_actions": "twins",
+    "variant_params": "twins",
+}
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str) -> Any:
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # found directly from now on
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF))

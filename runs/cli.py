@@ -38,6 +38,7 @@ COMMANDS = {
     "sweep": ("sweep", "sweep_command", "evaluate a pool over a plasticity grid"),
     "analyze": ("analyze", "analyze_command", "statistics and figures of a sweep"),
     "reproduce": ("reproduce", "reproduce_command", "the paper's whole programme and report"),
+    "compile": ("compile", "compile_command", "build the commands' kernels ahead of time"),
 }
 
 

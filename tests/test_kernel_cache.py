@@ -39,6 +39,8 @@ def test_a_changed_kernel_source_gets_a_new_cache_directory(tmp_path):
     assert second != first and second.parent == first.parent
     assert env["NUMBA_CACHE_DIR"] == str(second)
     assert first.is_dir()  # a process still running the old sources keeps its directory
+    (root / "_jit.py").write_text("# how kernels compile, and what the AOT build loads\n")
+    assert use_digest_cache_dir(root, env) not in (first, second)
 
 
 def test_a_setting_that_changes_the_compiled_code_gets_its_own_directory(tmp_path):

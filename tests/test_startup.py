@@ -14,8 +14,9 @@ from morphoplast.runs.cli import main
 
 
 def run_python(code: str) -> dict:
+    env = os.environ | {"MORPHOPLAST_AOT": "0"}  # the JIT's start-up, whatever is built
     done = subprocess.run(
-        [sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True
+        [sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, env=env
     )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])

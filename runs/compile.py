@@ -1,0 +1,30 @@
+"""``morphoplast compile``: the ahead-of-time build of the commands' kernels (``aot_build``)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from omegaconf import DictConfig
+
+from .errors import UsageError
+
+
+def compile_command(cfg: DictConfig) -> int:
+    from .. import aot_build
+
+    commands = list(cfg.commands)
+    unknown = sorted(set(commands) - set(aot_build.WARM_UPS))
+    if unknown:
+        raise UsageError(
+            f"commands: no ahead-of-time build for {unknown}; known: {sorted(aot_build.WARM_UPS)}"
+        )
+    start = time.perf_counter()
+    directory = aot_build.build(commands)
+    index = json.loads((directory / "index.json").read_text())
+    n = sum(map(len, index["kernels"].values()))
+    print(
+        f"compile: {n} kernel signature(s) of {', '.join(commands)} built in "
+        f"{time.perf_counter() - start:.0f} s into {directory}"
+    )
+    return 0
