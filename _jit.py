@@ -39,6 +39,9 @@ INDEX = "index.json"
 DISABLE_ENV = "MORPHOPLAST_AOT"
 
 _KERNELS: dict[str, Kernel] = {}  # qualified name -> kernel, in definition order
+# private symbols the kernels call, registered with llvmlite for the JIT: symbol ->
+# (C library function, C return type, number of arguments); the AOT build defines them
+C_FUNCTIONS: dict[str, tuple[str, str, int]] = {}
 _aot_table: dict[str, dict[tuple, Any]] | None = None  # loaded at the first call
 _recording: dict[Kernel, dict[tuple, tuple]] | None = None  # while a build records
 
@@ -125,27 +128,44 @@ def argument_key(args: tuple) -> tuple | None:
     argument the AOT builds do not take)."""
     key = []
     for x in args:
-        t = type(x)
-        if t is np.ndarray:
-            f = x.flags
-            layout = "C" if f.c_contiguous else "F" if f.f_contiguous else "A"
-            key.append(
-                f"{x.dtype.str}/{x.ndim}{layout}{'w' if f.writeable else 'r'}"
-                f"{'' if f.aligned else 'u'}"
-            )
-        elif t is float:
-            key.append("float")
-        elif t is bool:
-            key.append("bool")
-        elif t is int:
-            if not -(2**63) <= x < 2**63:
-                return None
-            key.append("int")
-        elif isinstance(x, np.generic) and x.dtype.kind in "biuf":
-            key.append(x.dtype.str)
-        else:
+        k = _value_key(x)
+        if k is None:
             return None
+        key.append(k)
     return tuple(key)
+
+
+def _value_key(x: Any) -> str | None:
+    t = type(x)
+    if t is np.ndarray:
+        f = x.flags
+        layout = "C" if f.c_contiguous else "F" if f.f_contiguous else "A"
+        access = ("w" if f.writeable else "r") + ("" if f.aligned else "u")
+        return f"{x.dtype.str}/{x.ndim}{layout}{access}"
+    if t is float:
+        return "float"
+    if t is bool:
+        return "bool"
+    if x is None:
+        return "none"
+    if t is int:
+        return "int" if -(2**63) <= x < 2**63 else None
+    if isinstance(x, np.generic):
+        return x.dtype.str if x.dtype.kind in "biuf" else None
+    if isinstance(x, tuple) and (t is tuple or hasattr(t, "_fields")):  # tasks' tags
+        items = [_value_key(v) for v in x]
+        if None in items:
+            return None
+        name = "" if t is tuple else f"{t.__module__}.{t.__qualname__}"
+        return f"{name}({','.join(items)})"
+    return None
+
+
+def c_function(symbol: str, name: str, c_type: str = "double", n_args: int = 1) -> str:
+    """Note that compiled code calls C's ``name`` (``c_type`` of ``n_args`` ``c_type``s)
+    under the private ``symbol``; returns ``symbol``."""
+    C_FUNCTIONS[symbol] = (name, c_type, n_args)
+    return symbol
 
 
 def record(kernel: Kernel, args: tuple) -> None:

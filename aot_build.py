@@ -34,7 +34,77 @@ def warm_up_develop() -> None:
         controller_network(connections, 4, 2)
 
 
-WARM_UPS: dict[str, Callable[[], None]] = {"develop": warm_up_develop}
+def evaluable_genome_json(task: str) -> str:
+    """A random genome whose network ``task`` can evaluate (the first of seeds 0, 1, ..)."""
+    from .development import grow_network, random_genome
+    from .envs.tasks import task_spec
+    from .evaluation.evaluator import is_evaluable
+
+    spec = task_spec(task)
+    for seed in range(1000):
+        genome = random_genome(seed, 10, 10)
+        if is_evaluable(grow_network(genome, spec.obs_dim, spec.n_actions), spec):
+            return genome.to_json()
+    raise RuntimeError(f"no evaluable random genome for {task!r}")
+
+
+def warm_up_evaluate() -> None:
+    """``morphoplast evaluate`` on CartPole and Acrobot: frozen, plastic, OFF->ON, with and
+    without the |dw| sums, the published backend and the fast one."""
+    from .runs.cli import main
+
+    settings = [
+        [],
+        ["eta=[0.0,0.1]", "decay=[0.01]", "protocol=off_on"],
+        ["eta=[0.1]", "decay=[0.01]", "weight_changes=false", "backend=fast"],
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for task in ("cartpole", "acrobot"):
+            genome = Path(tmp, f"{task}.json")
+            genome.write_text(evaluable_genome_json(task))
+            for extra in settings:
+                argv = [f"input={genome}", f"out={Path(tmp, 'out.jsonl')}", f"task={task}"]
+                if main(["evaluate", *argv, "seeds=[1,2]", *extra]) != 0:
+                    raise RuntimeError(f"the evaluate warm-up failed: {task} {extra}")
+
+
+WARM_UPS: dict[str, Callable[[], None]] = {
+    "develop": warm_up_develop,
+    "evaluate": warm_up_evaluate,
+}
+
+
+def c_functions_source() -> str:
+    """C definitions of the private symbols the kernels call (``_jit.C_FUNCTIONS``): what
+    the JIT binds with llvmlite, the AOT build links."""
+    lines = ["#include <math.h>"]
+    for symbol, (name, c_type, n_args) in sorted(_jit.C_FUNCTIONS.items()):
+        params = ", ".join(f"{c_type} a{i}" for i in range(n_args))
+        args = ", ".join(f"a{i}" for i in range(n_args))
+        lines.append(f"{c_type} {symbol}({params}) {{ return {name}({args}); }}")
+    return "\n".join(lines) + "\n"
+
+
+def extension_builder(directory: Path):
+    """numba.pycc's builder of the extension module, with the C functions linked in."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # numba.pycc's deprecation notice
+        from numba.pycc import CC
+
+    c_source = directory / "c_functions.c"
+    c_source.write_text(c_functions_source())
+
+    class Builder(CC):
+        def _get_mixin_sources(self):
+            return [*super()._get_mixin_sources(), str(c_source)]
+
+        def _get_extra_ldflags(self):
+            return [*super()._get_extra_ldflags(), "-lm"]
+
+    builder = Builder(_jit.AOT_MODULE)
+    builder.target_cpu = "host"
+    builder.output_dir = str(directory)
+    return builder
 
 
 @contextmanager
@@ -80,22 +150,17 @@ def build(commands: Iterable[str] = tuple(WARM_UPS), directory: Path | None = No
     with recording() as calls:
         for command in commands:
             WARM_UPS[command]()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # numba.pycc's deprecation notice
-        from numba.pycc import CC
-    cc = CC(_jit.AOT_MODULE)
-    cc.target_cpu = "host"
-    index: dict[str, list] = {}
-    for kernel, types_of in sorted(calls.items(), key=lambda item: item[0].qualname):
-        for key, argtypes in sorted(types_of.items()):
-            symbol = f"k{sum(map(len, index.values()))}"
-            signature = kernel.dispatcher.overloads[argtypes].signature
-            cc.export(symbol, signature)(entry_function(kernel, len(argtypes)))
-            index.setdefault(kernel.qualname, []).append([list(key), symbol])
     directory.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".aot-", dir=directory.parent))
     try:
-        cc.output_dir = str(staging)
+        cc = extension_builder(staging)
+        index: dict[str, list] = {}
+        for kernel, types_of in sorted(calls.items(), key=lambda item: item[0].qualname):
+            for key, argtypes in sorted(types_of.items()):
+                symbol = f"k{sum(map(len, index.values()))}"
+                signature = kernel.dispatcher.overloads[argtypes].signature
+                cc.export(symbol, signature)(entry_function(kernel, len(argtypes)))
+                index.setdefault(kernel.qualname, []).append([list(key), symbol])
         with host_features():
             cc.compile()
         (module,) = [p.name for p in staging.iterdir() if p.name.startswith(_jit.AOT_MODULE)]

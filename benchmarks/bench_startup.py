@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from bench_development import valid_pool_genomes
+from morphoplast.aot_build import WARM_UPS
 
 TARGET_SECONDS = 0.5
 
@@ -69,7 +70,8 @@ def main() -> None:
         }  # fmt: skip
         for argv in commands.values():  # fill the numba cache outside the timing
             subprocess.run([sys.executable, *argv], check=True, capture_output=True)
-        subprocess.run([sys.executable, *command, "compile", "commands=[develop,evaluate]"],
+        built = ",".join(WARM_UPS)  # every command that has an ahead-of-time build
+        subprocess.run([sys.executable, *command, "compile", f"commands=[{built}]"],
                        check=True, capture_output=True)  # fmt: skip
         print(f"start-up, best of {args.runs} fresh processes (wall time):")
         for label, code in STAGES.items():

@@ -26,20 +26,23 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from .._jit import c_function
+
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
 
 
-def _register(name: str) -> str:
-    """Expose libm's ``name`` to numba-compiled code under a private symbol name."""
-    symbol = f"morphoplast_libm_{name}"
+def _register(name: str, c_type: str = "double", n_args: int = 1) -> str:
+    """Expose libm's ``name`` to numba-compiled code under a private symbol name (and to
+    the ahead-of-time build)."""
+    symbol = c_function(f"morphoplast_libm_{name}", name, c_type, n_args)
     llvm.add_symbol(symbol, ctypes.cast(getattr(_LIBM, name), ctypes.c_void_p).value)
     return symbol
 
 
 _COS = _register("cos")
 _SIN = _register("sin")
-_POW = _register("pow")
-_POWF = _register("powf")
+_POW = _register("pow", n_args=2)
+_POWF = _register("powf", "float", 2)
 
 
 def _call_double(symbol: str, n_args: int, real=ir.DoubleType):

@@ -46,6 +46,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .._jit import njit
 from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON
 from .controller import (
@@ -617,7 +618,7 @@ def _run_batch(
                 done[q] = done[active]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def rollout_points(
     rule, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
     plastic_points, states0, obs0, params1, params2, switch_step, max_steps, act_low, act_high,

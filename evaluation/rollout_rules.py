@@ -21,6 +21,7 @@ import functools
 import numba
 import numpy as np
 
+from .._jit import njit
 from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON
 from .controller import (
@@ -386,7 +387,7 @@ def _move(
     rbar[dst] = rbar[src]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def rollout_points_general(
     update, sums, code, meta, ops, edges, w0, inputs, outputs, thinking_steps, etas, decays,
     protocols, plastic_points, theta, wmax, beta_index, mod_neuron, tags, states0, obs0, params1,

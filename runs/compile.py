@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 from omegaconf import DictConfig
@@ -20,7 +21,12 @@ def compile_command(cfg: DictConfig) -> int:
             f"commands: no ahead-of-time build for {unknown}; known: {sorted(aot_build.WARM_UPS)}"
         )
     start = time.perf_counter()
-    directory = aot_build.build(commands)
+    try:
+        directory = aot_build.build(commands)
+    except Exception as exc:  # no C compiler, no setuptools, a full disk: say which
+        print(f"compile: the build failed ({type(exc).__name__}: {exc}); the commands "
+              "keep running on numba's JIT", file=sys.stderr)  # fmt: skip
+        return 1
     index = json.loads((directory / "index.json").read_text())
     n = sum(map(len, index["kernels"].values()))
     print(

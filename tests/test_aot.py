@@ -10,6 +10,7 @@ import pickle
 import subprocess
 import sys
 import textwrap
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -20,7 +21,16 @@ from morphoplast._jit import argument_key, njit
 from morphoplast._kernel_cache import PREFIX, kernel_digest
 from morphoplast.development import Genome, grow_network
 from morphoplast.development import grow as G
+from morphoplast.development.network import Network
+from morphoplast.envs.twins import AcrobotTag, CartPoleTag
+from morphoplast.evaluation.evaluator import Episodes, Points, evaluate
+from morphoplast.plasticity.rules import OFF_ON
 from test_development import assert_network_matches
+
+
+class Pair(NamedTuple):
+    a: object
+    b: object
 
 
 @njit(error_model="numpy")
@@ -35,13 +45,13 @@ def warm_up_ratio():
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory):
-    """One build of ``develop`` and ``ratio``, where a command whose numba cache base is
-    ``base`` looks for it; its table loaded into this process while the tests run."""
+    """One build of ``develop``, ``evaluate`` and ``ratio``, where a command whose numba
+    cache base is ``base`` looks for it; its table loaded here while the tests run."""
     base = tmp_path_factory.mktemp("cache-base")
     directory = base / f"{PREFIX}{kernel_digest()}" / f"aot-{_jit.cpu_key()}"
     aot_build.WARM_UPS["ratio (test)"] = warm_up_ratio
     try:
-        aot_build.build(["develop", "ratio (test)"], directory)
+        aot_build.build(["develop", "evaluate", "ratio (test)"], directory)
     finally:
         del aot_build.WARM_UPS["ratio (test)"]
     calls = {}
@@ -82,6 +92,15 @@ SAMPLES = [
     np.zeros(1),  # 1 element: C and F at once
     np.zeros((1, 5)),
     np.frombuffer(bytes(17), dtype=np.float64, count=2, offset=1),  # unaligned, read-only
+    None,
+    (),
+    (1, 2),
+    (1, 2.0),
+    (np.zeros(2), 1),
+    CartPoleTag(),  # the tasks' codes: empty named tuples, one numba type per task
+    AcrobotTag(),
+    Pair(1, 2),
+    Pair(1.0, 2),
 ]
 
 
@@ -96,7 +115,7 @@ def test_equal_argument_keys_mean_equal_numba_types():
             if kx == ky:
                 assert numba.typeof(x) == numba.typeof(y), (kx, x, y)
     assert argument_key((2**63,)) is None and argument_key(("text",)) is None
-    assert argument_key((None,)) is None and argument_key(((1, 2),)) is None
+    assert argument_key(([1],)) is None and argument_key(((1, "a"),)) is None
 
 
 def test_a_build_develops_the_golden_networks_bit_for_bit(build):
@@ -110,6 +129,46 @@ def test_a_build_develops_the_golden_networks_bit_for_bit(build):
     assert used["morphoplast.development.grow.advance"] == 80
     assert used["morphoplast.development.grow.last_event_of_each_pair"] == 80
     assert used["morphoplast.development.network._bfs_diameter"] >= 1
+
+
+def test_a_build_evaluates_the_golden_networks_to_the_references_rewards(build):
+    _, _, calls = build
+    before = calls.get("morphoplast.evaluation.rollout.rollout_points", 0)
+    n = 0
+    for name, task, dims in (
+        ("cartpole_networks", "cartpole", (4, 2)),
+        ("acrobot_networks", "acrobot", (6, 3)),
+    ):
+        for r in [r for r in load_golden(name) if r.get("pool_rewards")][:20]:
+            net = Network.from_record(r, *dims)
+            ev = evaluate(net, Episodes(task, seeds=r["pool_eval_seeds"]), Points.one())
+            assert ev.rewards[0].tolist() == r["pool_rewards"], r["network_id"]
+            n += 1
+    assert calls["morphoplast.evaluation.rollout.rollout_points"] - before == n == 40
+
+
+def test_a_build_evaluates_plastic_points_as_the_jit_does(build):
+    _, _, calls = build
+    points = Points([0.0, 0.05, -0.02, 0.1], [0.0, 0.01, 0.05, 0.0], [0, 0, OFF_ON, 0])
+    runs = {}
+    for aot in (True, False):
+        table = _jit._aot_table
+        _jit._aot_table = table if aot else {}  # {}: no build, the JIT
+        for kernel in _jit._KERNELS.values():
+            kernel._aot = None
+        before = calls.get("morphoplast.evaluation.rollout.rollout_points", 0)
+        for r in load_golden("cartpole_plastic")[:4]:
+            net = grow_network(Genome.from_dict(r["genome"]), 4, 2)
+            for variant in (None, "heavy_pole"):
+                episodes = Episodes("cartpole", seeds=range(42, 46), variant=variant)
+                ev = evaluate(net, episodes, points)
+                runs.setdefault(aot, []).append((ev.rewards.tolist(), ev.mean_abs_dw.tolist()))
+        used = calls.get("morphoplast.evaluation.rollout.rollout_points", 0) - before
+        assert used == (8 if aot else 0)
+        _jit._aot_table = table
+        for kernel in _jit._KERNELS.values():
+            kernel._aot = None
+    assert runs[True] == runs[False]
 
 
 def test_other_argument_types_run_on_the_jit(build):

@@ -20,6 +20,8 @@ from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
+from ..._jit import c_function
+
 F32 = np.float32
 _JIT = {"cache": True, "error_model": "numpy"}  # every controller kernel's numba options
 # ... and of the kernels that allocate nothing, called per step: without the runtime's
@@ -69,7 +71,7 @@ _bits_f64 = _bitcast(types.int64, types.float64, "_bits_f64")
 # libm function today, but LLVM may constant-fold or (with SVML) vectorise a
 # call it recognises; a call to an unknown symbol is always the real thing.
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
-_TANH_SYMBOL = "morphoplast_libm_tanh"
+_TANH_SYMBOL = c_function("morphoplast_libm_tanh", "tanh")
 llvm.add_symbol(_TANH_SYMBOL, ctypes.cast(_LIBM.tanh, ctypes.c_void_p).value)
 
 
