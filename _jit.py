@@ -11,7 +11,12 @@ lowering registries before the first kernel runs (about 0.5 s of every command).
 
 Inside numba-compiled code a kernel is its dispatcher: numba types it through
 ``_numba_type_`` and inlines ``inline="always"`` kernels through ``targetoptions`` and
-``py_func``, as it does a dispatcher.
+``py_func``, as it does a dispatcher. The rest of what kernel modules take from numba is
+deferred the same way, so that importing them does not import numba: ``intrinsic`` and
+``overload`` (registered when numba is first needed), ``lazy_module`` (``types``,
+``cgutils``, ... for the code generators, which run only while numba compiles) and
+``on_numba`` (e.g. binding a C symbol with llvmlite before any kernel is compiled or
+loaded from numba's cache).
 
 The build lives beside numba's cache, ``$NUMBA_CACHE_DIR/aot-<cpu>/`` (that directory is
 already named by the kernel sources' digest, ``_kernel_cache.py``): an extension module
@@ -43,6 +48,106 @@ _KERNELS: dict[str, Kernel] = {}  # qualified name -> kernel, in definition orde
 # (C library function, C return type, number of arguments); the AOT build defines them
 C_FUNCTIONS: dict[str, tuple[str, str, int]] = {}
 _aot_table: dict[str, dict[tuple, Any]] | None = None  # loaded at the first call
+_on_numba: list = []  # hooks waiting for numba's import (None once they have run)
+
+
+def numba() -> Any:
+    """The numba module; the first time, after running every ``on_numba`` hook."""
+    global _on_numba
+    import numba as numba_module
+
+    if _on_numba is not None:
+        hooks, _on_numba = _on_numba, None
+        for hook in hooks:
+            hook()
+    return numba_module
+
+
+def on_numba(hook: Any) -> Any:
+    """Run ``hook()`` when numba is first needed (now, if it has been already)."""
+    if _on_numba is None:
+        hook()
+    else:
+        _on_numba.append(hook)
+    return hook
+
+
+class LazyModule:
+    """A module imported at its first attribute (after ``numba()``): for the names kernel
+    modules use only while numba compiles. numba types it as the module itself."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+        self._module: Any = None
+
+    def _load(self) -> Any:
+        if self._module is None:
+            numba()
+            self._module = importlib.import_module(self._name)
+        return self._module
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr.startswith("__"):
+            raise AttributeError(attr)
+        return getattr(self._load(), attr)
+
+    @property
+    def _numba_type_(self) -> Any:
+        return numba().types.Module(self._load())
+
+
+def lazy_module(name: str) -> LazyModule:
+    return LazyModule(name)
+
+
+class DeferredIntrinsic:
+    """``numba.extending.intrinsic(fn)``, made when numba first types a call to it."""
+
+    def __init__(self, fn: Any, options: dict[str, Any]) -> None:
+        self.fn = fn
+        self.options = options
+        self.__name__ = fn.__name__
+        self.__doc__ = fn.__doc__
+        self._type: Any = None
+
+    @property
+    def _numba_type_(self) -> Any:
+        if self._type is None:
+            numba()
+            from numba.core.registry import cpu_target
+            from numba.extending import intrinsic
+
+            made = intrinsic(**self.options)(self.fn) if self.options else intrinsic(self.fn)
+            cpu_target.typing_context.refresh()  # take in the template just registered
+            self._type = cpu_target.typing_context.resolve_value_type(made)
+        return self._type
+
+    def __repr__(self) -> str:
+        return f"<morphoplast intrinsic {self.fn.__module__}.{self.__name__}>"
+
+
+def intrinsic(fn: Any = None, **options: Any) -> Any:
+    """``numba.extending.intrinsic``, deferred: ``@intrinsic`` or ``@intrinsic(**options)``."""
+    if fn is None:
+        return lambda f: DeferredIntrinsic(f, options)
+    return DeferredIntrinsic(fn, options)
+
+
+def overload(func: Any, **options: Any) -> Any:
+    """``numba.extending.overload(func)``, registered when numba is first needed."""
+
+    def register(impl: Any) -> Any:
+        def hook() -> None:
+            from numba.extending import overload as numba_overload
+
+            numba_overload(func, **options)(impl)
+
+        on_numba(hook)
+        return impl
+
+    return register
+
+
 _recording: dict[Kernel, dict[tuple, tuple]] | None = None  # while a build records
 
 
@@ -76,16 +181,12 @@ class Kernel:
     def dispatcher(self) -> Any:
         """numba's dispatcher of ``py_func`` (importing numba the first time)."""
         if self._dispatcher is None:
-            import numba
-
-            self._dispatcher = numba.njit(**self.options)(self.py_func)
+            self._dispatcher = numba().njit(**self.options)(self.py_func)
         return self._dispatcher
 
     @property
     def _numba_type_(self) -> Any:  # what numba's typeof answers for a kernel
-        import numba
-
-        return numba.typeof(self.dispatcher)
+        return numba().typeof(self.dispatcher)
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if _recording is not None and not kwargs:
@@ -172,9 +273,8 @@ def record(kernel: Kernel, args: tuple) -> None:
     """Note, for the build, the argument types ``kernel`` is called with from Python."""
     key = argument_key(args)
     if key is not None and _recording is not None:
-        import numba
-
-        _recording.setdefault(kernel, {})[key] = tuple(numba.typeof(a) for a in args)
+        typeof = numba().typeof
+        _recording.setdefault(kernel, {})[key] = tuple(typeof(a) for a in args)
 
 
 def cpu_key() -> str:

@@ -13,20 +13,20 @@ constant exponent, and with SVML installed numba would vectorise ``math.cos``
 to a different implementation.  So the three functions are bound to private
 symbol names (``morphoplast_libm_*``) that LLVM knows nothing about: a call
 to them is a plain call into libm, never folded, contracted or vectorised.
-The symbols are registered with llvmlite at import, before any code that uses
-them is compiled or loaded from numba's cache.
+The symbols are registered with llvmlite when numba is first needed (``_jit.on_numba``),
+before any code that uses them is compiled or loaded from numba's cache; the
+ahead-of-time build defines them in C (``_jit.c_function``).
 """
 
 import ctypes
 import ctypes.util
 
-import llvmlite.binding as llvm
 from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
-from .._jit import c_function
+from .._jit import c_function, intrinsic, lazy_module, on_numba
+
+types = lazy_module("numba.core.types")
+cgutils = lazy_module("numba.core.cgutils")
 
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
 
@@ -35,7 +35,14 @@ def _register(name: str, c_type: str = "double", n_args: int = 1) -> str:
     """Expose libm's ``name`` to numba-compiled code under a private symbol name (and to
     the ahead-of-time build)."""
     symbol = c_function(f"morphoplast_libm_{name}", name, c_type, n_args)
-    llvm.add_symbol(symbol, ctypes.cast(getattr(_LIBM, name), ctypes.c_void_p).value)
+    address = ctypes.cast(getattr(_LIBM, name), ctypes.c_void_p).value
+
+    @on_numba  # before any kernel that calls it is compiled or loaded from the cache
+    def bind() -> None:
+        import llvmlite.binding as llvm
+
+        llvm.add_symbol(symbol, address)
+
     return symbol
 
 

@@ -30,9 +30,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import types
-from numba.core import errors
-from numba.extending import overload
+
+from .._jit import lazy_module, overload
+
+types = lazy_module("numba.core.types")
+errors = lazy_module("numba.core.errors")
 
 
 @dataclass(frozen=True)

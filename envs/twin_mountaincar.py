@@ -16,8 +16,8 @@ import numpy as np
 from gymnasium.envs.classic_control import utils as cc_utils
 from gymnasium.envs.classic_control.mountain_car import MountainCarEnv
 from gymnasium.utils import seeding
-from numba import njit
 
+from .._jit import njit
 from ._libm import libm_cos
 from .physics import PhysicsModel
 from .twin_base import Twin, register_twin

@@ -19,8 +19,8 @@ from typing import NamedTuple
 import numpy as np
 from gymnasium.envs.classic_control.pendulum import DEFAULT_X, DEFAULT_Y, PendulumEnv
 from gymnasium.utils import seeding
-from numba import njit
 
+from .._jit import njit
 from ._libm import libm_cos, libm_pow, libm_powf, libm_sin
 from .physics import PhysicsModel
 from .twin_base import Twin, register_twin

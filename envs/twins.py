@@ -43,8 +43,8 @@ from gymnasium.envs.classic_control import utils as cc_utils
 from gymnasium.envs.classic_control.acrobot import AcrobotEnv
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from gymnasium.utils import seeding
-from numba import njit
 
+from .._jit import njit
 from ._libm import libm_cos, libm_pow, libm_sin
 from .physics import (
     ACROBOT_PHYSICS,

@@ -43,7 +43,6 @@ no update until phase 2 (the first is the one right after the switch step).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from .._jit import njit
@@ -94,7 +93,7 @@ _ALL_ON = np.int32(-1)  # commit_update's mask where every lane updates
 _NONE, _RECORD, _RECORD_ONLY, _RESUME = range(4)
 
 
-@numba.njit(inline="always", **_JIT)
+@njit(inline="always", **_JIT)
 def hebbian_decay_fma(p, h, w0, eta, lam):
     """``plasticity.rules.hebbian_decay``, the same bits: ``f32(1 - lam) * p + f32(eta) * h``
     with each product as fma(a, b, -0) (= round(a * b) for every input; fast on subnormal
@@ -103,7 +102,7 @@ def hebbian_decay_fma(p, h, w0, eta, lam):
     return decayed + fma_f32(F32(eta), h, _NEG_ZERO)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def apply_rule(rule, p, h, w0, eta, lam):
     """``rule(p, h, w0, eta, lam)``; ``rule=None`` is the published rule (as
     ``hebbian_decay_fma``). (A compiled function passed as a value from inside njit code
@@ -114,7 +113,7 @@ def apply_rule(rule, p, h, w0, eta, lam):
     return rule(p, h, w0, eta, lam)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def think(plan, w, x, y, thinking_steps, h, post, pre, plastic):
     """T iterations of ``x <- tanh(W x)`` (y is scratch); with ``plastic``, also
     ``h += post * pre`` per edge. The final state ends up in the caller's ``x``."""
@@ -128,7 +127,7 @@ def think(plan, w, x, y, thinking_steps, h, post, pre, plastic):
         y[:] = x
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def first_argmax(x, outputs):
     """Index into ``outputs`` of the largest state; the first one on ties."""
     best = 0
@@ -138,7 +137,7 @@ def first_argmax(x, outputs):
     return best
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def rollout_points_scalar(
     rule, code, plan, w0, inputs, outputs, thinking_steps, etas, decays, protocols,
     plastic_points, states0, obs0, params1, params2, switch_step, max_steps, act_low,
@@ -233,7 +232,7 @@ def rollout_points_scalar(
 # beyond them compute on stale data that nothing reads.
 
 
-@numba.njit(**_LEAF_JIT)
+@njit(**_LEAF_JIT)
 def _think_block(
     ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, thinking_steps, trace,
     shared_w=None
@@ -267,7 +266,7 @@ def _think_block(
         FX, FY = FY, FX
 
 
-@numba.njit(inline="always", **_LEAF_JIT)
+@njit(inline="always", **_LEAF_JIT)
 def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T):
     """``_think_block``'s traced iterations four (then two, then one) at a time, where
     subnormal products are plain (no flags to read): with five state buffers (S[t-1] ..
@@ -321,7 +320,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
             D[xo + i] = A0[o0 + i]
 
 
-@numba.njit(**_LEAF_JIT)
+@njit(**_LEAF_JIT)
 def _think_block_fast(ops, meta, W, wo, X, Y, xo, H, ho, thinking_steps, trace):
     """``_think_block`` in the fast form (``controller.fast``, not the reference's bits):
     ``fast_iteration``, which also adds each row's trace products right after its sum."""
@@ -333,7 +332,7 @@ def _think_block_fast(ops, meta, W, wo, X, Y, xo, H, ho, thinking_steps, trace):
         X, Y = Y, X
 
 
-@numba.njit(inline="always", **_JIT)
+@njit(inline="always", **_JIT)
 def commit_update(p, p_new, w, on):
     """(p, w, |delta|) of one (edge, lane) after its rule gave ``p_new``: updated where
     ``on`` is all ones, kept where it is 0. Bit selects, not a branch, so that LLVM
@@ -345,7 +344,7 @@ def commit_update(p, p_new, w, on):
     return p_kept, w_new, _bits_f32(_f32_bits(abs(delta)) & on)
 
 
-@numba.njit(inline="always", **_JIT)
+@njit(inline="always", **_JIT)
 def _rule_value(rule, p, h, w0, eta, lam, decay32, eta32):
     """``apply_rule``, the published rule (``rule=None``) from its two float32 factors
     ``f32(1 - lam)`` and ``f32(eta)``, computed once per lane (the same bits as
@@ -355,7 +354,7 @@ def _rule_value(rule, p, h, w0, eta, lam, decay32, eta32):
     return rule(p, h, w0, eta, lam)
 
 
-@numba.njit(inline="always", **_JIT)
+@njit(inline="always", **_JIT)
 def _update_lane(rule, p_block, h_block, w_block, absd, i, w0, eta, lam, decay32, eta32, on):
     """The rule on (edge, lane) slot i of a block, committed where ``on`` (see
     ``commit_update``)."""
@@ -364,7 +363,7 @@ def _update_lane(rule, p_block, h_block, w_block, absd, i, w0, eta, lam, decay32
     p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
 
 
-@numba.njit(**_LEAF_JIT)
+@njit(**_LEAF_JIT)
 def _update_block(
     rule, W, wo, P, H, w0, ETA, LAM, UPD, eo, q0, n_edges, change, absd, factors
 ):
@@ -406,7 +405,7 @@ def _update_block(
     lanes_column_sums(change, absd, 0, n_edges)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _phase1_snapshot(point, n_seeds, n, states0, obs0):
     """(point, alive, X, states, obs, acc): the state of ``point``'s episodes at the end of
     phase 1, per seed, for ``_run_batch`` (``_record_phase1`` fills it; alive: not ended
@@ -418,7 +417,7 @@ def _phase1_snapshot(point, n_seeds, n, states0, obs0):
     )
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _record_phase1(snap, ids, n_seeds, active, done, X, XB, n, states, obs, acc):
     """Record the snapshot point's running episodes (see ``_phase1_snapshot``)."""
     snap_point, snap_alive, snap_X, snap_states, snap_obs, snap_acc = snap
@@ -435,7 +434,7 @@ def _record_phase1(snap, ids, n_seeds, active, done, X, XB, n, states, obs, acc)
             snap_X[seed, r] = X[base + r * LANES]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _move_lane(
     src, dst, n_rows_state, n_edges, plastic, X, W, P, ETA, LAM, UPD, XB, WB, EB, ids, offon,
     states, obs, acc
@@ -461,7 +460,7 @@ def _move_lane(
 
 
 # running statistics per slot (acc columns): the N_STATS outputs
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _run_batch(
     rule, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, states0, obs0, params1, params2, switch_step, max_steps, act_low,

@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import functools
 
-import numba
 import numpy as np
 
-from .._jit import njit
+from .._jit import njit, numba
 from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON
 from .controller import (
@@ -56,7 +55,7 @@ _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 SUM_A, SUM_B, SUM_Q = 1, 2, 4  # bits of ``sums``: which neuron sums a rule reads
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=False)
+@njit(cache=True, error_model="numpy", fastmath=False)
 def _neuron_sums(X, Y, xo, m, SA, SB, SQ, sums):
     """SA += X, SB += Y, SQ += round(Y * Y) over m entries from xo, each only if its bit
     is in ``sums`` (float32; each written as an fma: a * 1 + c = round(a + c),
@@ -77,7 +76,7 @@ def _neuron_sums(X, Y, xo, m, SA, SB, SQ, sums):
             q[i] = fma_f32(fma_f32(y[i], y[i], _NEG_ZERO), _ONE, q[i])
 
 
-@numba.njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _think_block_sums(
     ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps, sums
 ):
@@ -116,7 +115,7 @@ def _lane_row(n_theta: int):
     items = "".join(f"lane_theta[{i * LANES} + j], " for i in range(n_theta))
     namespace = {}
     exec(f"def lane_row(lane_theta, j):\n    return ({items})\n", namespace)
-    return numba.njit(inline="always")(namespace["lane_row"])
+    return numba().njit(inline="always")(namespace["lane_row"])
 
 
 @functools.cache
@@ -126,10 +125,10 @@ def update_block_for(kernel, n_theta: int):
     inlined: numba inlines a copy of the rule's Python function compiled with
     ``inline="always"`` (the same float32 operations in the same order, so the same bits),
     so the per-lane loop is straight-line code, not a call per (edge, lane)."""
-    inlined = numba.njit(inline="always", error_model="numpy")(kernel.py_func)
+    inlined = numba().njit(inline="always", error_model="numpy")(kernel.py_func)
     lane_row = _lane_row(n_theta)
 
-    @numba.njit(inline="always", error_model="numpy")
+    @numba().njit(inline="always", error_model="numpy")
     def update_at(
         p_block, e_block, i, h_block, a_row, b_row, q_row, w_block, absd, w0, thinking_steps,
         l_eta, l_lam, lane_theta, tag, l_mr, l_mn, l_c, j, on
@@ -148,7 +147,7 @@ def update_block_for(kernel, n_theta: int):
         p_new = c - w0 if wc > c else (-c - w0 if wc < -c else p_new)
         p_block[i], w_block[i], absd[i] = commit_update(p, p_new, w_block[i], on)
 
-    @numba.njit(**_JIT)
+    @numba().njit(**_JIT)
     def update_block(
         n_edges, edges, tags, thinking_steps, W, wo, P, EL, H, eo, W0, SA, SB, SQ, xo,
         etas, lams, theta, wmax, upd, mr, mn, b, change, absd, lane_theta
@@ -204,7 +203,7 @@ def update_block_for(kernel, n_theta: int):
     return update_block
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _run_batch_general(
     update, sums, plastic, episode_ids, code, meta, ops, edges, w0, inputs, outputs, thinking_steps,
     etas, decays, protocols, theta, wmax, beta_index, mod_neuron, tags, states0, obs0,
@@ -345,7 +344,7 @@ def _run_batch_general(
                 done[q] = done[active]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _think_plain(ops, meta, W, wo, X, Y, xo, FX, FY, fo, thinking_steps, w0):
     """T thinking iterations of a frozen block, whose every lane has the weights w0."""
     lanes_row_flags(X, xo, meta[0], FX, fo)
@@ -355,7 +354,7 @@ def _think_plain(ops, meta, W, wo, X, Y, xo, FX, FY, fo, thinking_steps, w0):
         FX, FY = FY, FX
 
 
-@numba.njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _move(
     src, dst, n_rows_state, n_edges, plastic, X, W, P, EL, XB, WB, EB, ids, offon, states,
     obs, acc, s_eta, s_lam, s_theta, s_wmax, s_upd, rbar

@@ -29,9 +29,9 @@ import dis
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 
+from .._jit import njit
 from ..evaluation.controller.intrinsics import fma_f32
 
 ALWAYS = 0
@@ -41,7 +41,7 @@ PROTOCOLS = {"always": ALWAYS, "off_on": OFF_ON}
 environment reports phase 2; the first real update is the one right after the switch step."""
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def hebbian_decay(p, h, w0, eta, lam):
     """The published rule: ``p_new = (1 - lambda) p + eta h``; the decay pulls the plastic
     part w - w0 back to zero (not the whole weight). No clamping."""
@@ -189,20 +189,20 @@ register_rule("hebbian_decay", hebbian_decay, hebbian_decay_numpy)
 # to w_max (p_new = +-f32(w_max) - w0 where w0 + p_new leaves the band).
 
 
-@numba.njit(inline="always", cache=True)
+@njit(inline="always", cache=True)
 def _mul(a, b):
     """round(a * b) in float32, as fma(a, b, -0): the same bits as the product, without the
     slow subnormal assists of a plain float32 multiply."""
     return fma_f32(a, b, np.float32(-0.0))
 
 
-@numba.njit(inline="always", cache=True)
+@njit(inline="always", cache=True)
 def _add(a, b):
     """round(a + b) in float32, as fma(a, 1, b) (same bits; no subnormal assists)."""
     return fma_f32(a, np.float32(1.0), b)
 
 
-@numba.njit(inline="always", cache=True)
+@njit(inline="always", cache=True)
 def _decay_plus(p, lam, c, s):
     """f32(1 - lam) * p + c * s, each product and the sum rounded once (NumPy's order)."""
     return _add(_mul(np.float32(1.0 - lam), p), _mul(c, s))
@@ -213,7 +213,7 @@ MAX_MORPHOGEN_GAINS = 8
 (never with the published 3-4 morphogens) uses the last one."""
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def abcd(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta (A h + B a + C b + D T), the combination in float32 with
     terms of coefficient 0 left out, so A=1, B=C=D=0 is ``hebbian_decay`` bit for bit."""
@@ -240,7 +240,7 @@ def abcd_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     return np.float32(1.0 - lam) * p + np.float32(eta) * s, e
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def oja(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta (h - q w), float32, w the weight during the step."""
     return _decay_plus(p, lam, np.float32(eta), _add(h, -_mul(q, w))), e
@@ -250,7 +250,7 @@ def oja_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     return np.float32(1.0 - lam) * p + np.float32(eta) * (h - q * w), e
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def morphogen_signed(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta_e h, eta_e = eta * g[dominant morphogen of the source]
     (formed in float64, rounded once)."""
@@ -268,7 +268,7 @@ def morphogen_signed_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr,
     return np.float32(1.0 - lam) * p + (eta * g).astype(np.float32) * h, e
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def modulated(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """Three-factor: E <- (1 - 1/tau) E + h; p <- (1 - lam) p + eta m E, m = mr (reward,
     ``neuron`` = 0) or mn (the modulatory neuron, ``neuron`` = 1); eta m in float64."""
@@ -283,7 +283,7 @@ def modulated_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     return np.float32(1.0 - lam) * p + np.float32(eta * m) * e_new, e_new
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def hebbian_decay_general(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """``hebbian_decay`` in the general signature (run when it is given ``w_max``)."""
     return _decay_plus(p, lam, np.float32(eta), h), e

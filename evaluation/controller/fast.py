@@ -30,10 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
+from ..._jit import intrinsic, lazy_module, njit
 from .intrinsics import (
     _JIT,
     _LEAF_JIT,
@@ -48,6 +46,9 @@ from .intrinsics import (
     fma_f32,
 )
 from .lanes import _check_ops, _rows_program, _switch_on_count
+
+types = lazy_module("numba.core.types")
+cgutils = lazy_module("numba.core.cgutils")
 
 # Eigen's float32 tanh (``ptanh_float``, MathFunctionsImpl.h): x p(x^2) / q(x^2) on
 # [-c, c], c = 7.90531110763549805 (beyond it the quotient is 1 to float32), x itself

@@ -12,15 +12,15 @@ import ctypes
 import ctypes.util
 import os
 
-import llvmlite.binding as llvm
 import numpy as np
 from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.core.errors import TypingError
-from numba.extending import intrinsic
 
-from ..._jit import c_function
+from ..._jit import c_function, intrinsic, lazy_module, on_numba
+
+types = lazy_module("numba.core.types")
+cgutils = lazy_module("numba.core.cgutils")
+errors = lazy_module("numba.core.errors")
+
 
 F32 = np.float32
 _JIT = {"cache": True, "error_model": "numpy"}  # every controller kernel's numba options
@@ -50,29 +50,36 @@ def fma_f32(typingctx, a, b, c):
     return sig, codegen
 
 
-def _bitcast(src, dst, name):
-    @intrinsic
+def _bitcast(src: str, dst: str, name: str):
+    """The bits of a ``src`` (a numba type's name) as a ``dst``."""
+
     def cast(typingctx, x):
         def codegen(context, builder, signature, args):
-            return builder.bitcast(args[0], context.get_value_type(dst))
+            return builder.bitcast(args[0], context.get_value_type(signature.return_type))
 
-        return dst(src), codegen
+        return getattr(types, dst)(getattr(types, src)), codegen
 
     cast.__name__ = name
-    return cast
+    return intrinsic(cast)
 
 
-_f32_bits = _bitcast(types.float32, types.int32, "_f32_bits")
-_bits_f32 = _bitcast(types.int32, types.float32, "_bits_f32")
-_f64_bits = _bitcast(types.float64, types.int64, "_f64_bits")
-_bits_f64 = _bitcast(types.int64, types.float64, "_bits_f64")
+_f32_bits = _bitcast("float32", "int32", "_f32_bits")
+_bits_f32 = _bitcast("int32", "float32", "_bits_f32")
+_f64_bits = _bitcast("float64", "int64", "_f64_bits")
+_bits_f64 = _bitcast("int64", "float64", "_bits_f64")
 
 # glibc's tanh under a private symbol: ``math.tanh`` in numba is the same
 # libm function today, but LLVM may constant-fold or (with SVML) vectorise a
 # call it recognises; a call to an unknown symbol is always the real thing.
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
 _TANH_SYMBOL = c_function("morphoplast_libm_tanh", "tanh")
-llvm.add_symbol(_TANH_SYMBOL, ctypes.cast(_LIBM.tanh, ctypes.c_void_p).value)
+
+
+@on_numba  # before any kernel that calls it is compiled or loaded from the cache
+def _bind_tanh() -> None:
+    import llvmlite.binding as llvm
+
+    llvm.add_symbol(_TANH_SYMBOL, ctypes.cast(_LIBM.tanh, ctypes.c_void_p).value)
 
 
 @intrinsic
@@ -151,7 +158,7 @@ def _vfma(builder, x, y, z):
 def _check_lane_arrays(*arrays):
     for a in arrays:
         if not (isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float32):
-            raise TypingError(f"lane kernels take 1-D float32 arrays, got {a}")
+            raise errors.TypingError(f"lane kernels take 1-D float32 arrays, got {a}")
 
 
 def _lane_ptr(context, builder, aryty, ary, offset):

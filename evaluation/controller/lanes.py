@@ -13,11 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.core.errors import TypingError
-from numba.extending import intrinsic
 
+from ..._jit import intrinsic, lazy_module, njit
 from .blas import N_LANES
 from .intrinsics import (
     _JIT,
@@ -37,6 +34,10 @@ from .intrinsics import (
 )
 from .plan import _HEADER, _TAIL_WIDTH, MODE_SEQUENTIAL, MODE_SGEMV_T, MatvecPlan
 from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
+
+types = lazy_module("numba.core.types")
+cgutils = lazy_module("numba.core.cgutils")
+errors = lazy_module("numba.core.errors")
 
 # --------------------------------------------------------------------------
 # Lockstep form: LANES state vectors at once
@@ -297,7 +298,7 @@ _UNROLLED = 8  # rows of up to this many edges run straight-line code (no loop b
 def _check_ops(name, ops):
     """A rows program must be a 1-D int32 array (a TypingError naming the kernel)."""
     if not (isinstance(ops, types.Array) and ops.ndim == 1 and ops.dtype == types.int32):
-        raise TypingError(f"{name}: ops must be a 1-D int32 array, got {ops}")
+        raise errors.TypingError(f"{name}: ops must be a 1-D int32 array, got {ops}")
 
 
 def _switch_on_count(b, n, straight, looped):
@@ -573,7 +574,7 @@ def lanes_column_sums(typingctx, out, src, offset, n_rows):
     """out[0:LANES] = sum over k < n_rows of float64(src[offset + k * LANES + lane]),
     accumulated in ascending k from 0.0 in registers (float64 out, float32 src)."""
     if not (isinstance(out, types.Array) and out.ndim == 1 and out.dtype == types.float64):
-        raise TypingError(f"lanes_column_sums: out must be a 1-D float64 array, got {out}")
+        raise errors.TypingError(f"lanes_column_sums: out must be a 1-D float64 array, got {out}")
     _check_lane_arrays(src)
     sig = types.void(out, src, types.intp, types.intp)
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 
+from ..._jit import njit
 from .blas import N_LANES, sgemv_t_table
 from .intrinsics import _JIT, F32
 from .plan import _check_edges, uses_sequential_sum

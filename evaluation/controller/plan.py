@@ -10,8 +10,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ..._jit import njit
 from .blas import MAX_DENSE_N, N_LANES, sgemv_t_table
 from .intrinsics import _JIT, F32, fma_f32
 from .tanh import tanh_inplace

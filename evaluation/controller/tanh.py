@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
 
+from ..._jit import intrinsic, lazy_module, njit
 from .intrinsics import (
     _JIT,
     _VD,
@@ -33,6 +32,8 @@ from .intrinsics import (
     _vfma,
     _vi,
 )
+
+types = lazy_module("numba.core.types")
 
 # --------------------------------------------------------------------------
 # tanh: float32(glibc tanh(float64(x))), exact and fast
