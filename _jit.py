@@ -34,6 +34,7 @@ import json
 import os
 import platform
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -48,27 +49,31 @@ _KERNELS: dict[str, Kernel] = {}  # qualified name -> kernel, in definition orde
 # (C library function, C return type, number of arguments); the AOT build defines them
 C_FUNCTIONS: dict[str, tuple[str, str, int]] = {}
 _aot_table: dict[str, dict[tuple, Any]] | None = None  # loaded at the first call
-_on_numba: list = []  # hooks waiting for numba's import (None once they have run)
+_on_numba: list = []  # hooks waiting for numba's first use, in registration order
+_numba_ready = False  # every hook has run
+_hooks_lock = threading.RLock()  # reentrant: a hook may itself need numba()
 
 
 def numba() -> Any:
     """The numba module; the first time, after running every ``on_numba`` hook."""
-    global _on_numba
+    global _numba_ready
     import numba as numba_module
 
-    if _on_numba is not None:
-        hooks, _on_numba = _on_numba, None
-        for hook in hooks:
-            hook()
+    if not _numba_ready:
+        with _hooks_lock:
+            while _on_numba:
+                _on_numba.pop(0)()
+            _numba_ready = True
     return numba_module
 
 
 def on_numba(hook: Any) -> Any:
     """Run ``hook()`` when numba is first needed (now, if it has been already)."""
-    if _on_numba is None:
-        hook()
-    else:
-        _on_numba.append(hook)
+    with _hooks_lock:
+        if not _numba_ready:
+            _on_numba.append(hook)
+            return hook
+    hook()
     return hook
 
 

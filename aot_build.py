@@ -6,9 +6,9 @@ kernels for exactly those types into one extension module with ``numba.pycc``. E
 export is a one-line entry that calls the kernel's own dispatcher, so the kernel is
 compiled with its own options (error model, inlining; pycc's exports would otherwise
 take pycc's defaults), and for this CPU's features as the JIT sees them (pycc's
-``host`` would take the CPU model's default features). The module is written to a
-temporary directory and moved into place whole, with its index last: a process that
-loads a build sees a complete one or none.
+``host`` would take the CPU model's default features). The module and its index are
+written to a temporary directory, which is then renamed into place: a process that loads
+a build sees a complete one or none.
 """
 
 from __future__ import annotations
@@ -169,7 +169,11 @@ def build(commands: Iterable[str] = tuple(WARM_UPS), directory: Path | None = No
         )
         if directory.exists():
             shutil.rmtree(directory)
-        os.replace(staging, directory)
+        try:
+            os.replace(staging, directory)
+        except OSError:  # another build landed there meanwhile: keep that one
+            if not (directory / _jit.INDEX).is_file():
+                raise
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     _jit.forget_build()

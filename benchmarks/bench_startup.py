@@ -9,6 +9,10 @@ lowering registries on that first call), and the two commands end to end on one 
 published CartPole pool genome (``evaluate`` with one seed), as a user runs them: on
 numba's JIT, and with their kernels built ahead of time (``morphoplast compile``, run
 here first; a command without a build for its kernels runs on the JIT).
+
+The processes run with Python's default of caching modules' bytecode: a
+``PYTHONDONTWRITEBYTECODE`` in the environment (this sandbox sets it) is left out, since
+compiling the package's own sources again in every process costs some 0.07 s.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ def stage_argv(code: str) -> list[str]:
 
 def best_seconds(argv: list[str], runs: int, aot: bool = False) -> float:
     env = os.environ | {"MORPHOPLAST_AOT": "1" if aot else "0"}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     best = float("inf")
     for _ in range(runs):
         start = time.perf_counter()
@@ -73,7 +78,7 @@ def main() -> None:
         built = ",".join(WARM_UPS)  # every command that has an ahead-of-time build
         subprocess.run([sys.executable, *command, "compile", f"commands=[{built}]"],
                        check=True, capture_output=True)  # fmt: skip
-        print(f"start-up, best of {args.runs} fresh processes (wall time):")
+        print(f"start-up, best of {args.runs} fresh processes (wall time; bytecode cached):")
         for label, code in STAGES.items():
             print(f"  {label}: {best_seconds(stage_argv(code), args.runs):.2f} s")
         for label, argv in commands.items():

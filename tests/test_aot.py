@@ -7,8 +7,10 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import shutil
 import subprocess
 import sys
+import sysconfig
 import textwrap
 from typing import NamedTuple
 
@@ -47,6 +49,9 @@ def warm_up_ratio():
 def build(tmp_path_factory):
     """One build of ``develop``, ``evaluate`` and ``ratio``, where a command whose numba
     cache base is ``base`` looks for it; its table loaded here while the tests run."""
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(compiler) is None:  # the build is optional; the JIT runs everything
+        pytest.skip(f"no C compiler ({compiler}): morphoplast compile cannot build here")
     base = tmp_path_factory.mktemp("cache-base")
     directory = base / f"{PREFIX}{kernel_digest()}" / f"aot-{_jit.cpu_key()}"
     aot_build.WARM_UPS["ratio (test)"] = warm_up_ratio
@@ -192,14 +197,18 @@ def test_kernels_pickle_by_name():
     assert pickle.loads(pickle.dumps(G.advance)) is G.advance
 
 
-def test_a_command_with_a_build_runs_without_numba(build, tmp_path):
+@pytest.mark.parametrize(
+    "command", [["develop"], ["evaluate", "seeds=[42,43]", "eta=[0.0,0.05]", "decay=[0.01]"]]
+)
+def test_a_command_with_a_build_runs_without_numba(build, tmp_path, command):
     base, _, _ = build
     genome = load_golden("cartpole_networks")[0]["genome"]
     (tmp_path / "g.jsonl").write_text(json.dumps(genome) + "\n")
     code = textwrap.dedent("""
         import json, sys
         from morphoplast.runs.cli import main
-        status = main(["develop", "input=" + sys.argv[1], "out=" + sys.argv[2]])
+        argv = sys.argv[3:] + ["input=" + sys.argv[1], "out=" + sys.argv[2]]
+        status = main(argv)
         print(json.dumps({"status": status, "numba": "numba" in sys.modules}))
     """)
     seen = {}
@@ -208,15 +217,34 @@ def test_a_command_with_a_build_runs_without_numba(build, tmp_path):
         if aot == "1":  # where the build is (the JIT run keeps the warm numba cache)
             env |= {"MORPHOPLAST_NUMBA_CACHE_BASE": str(base)}
             env.pop("NUMBA_CACHE_DIR", None)
-        out = tmp_path / f"net-{aot}.jsonl"
+        out = tmp_path / f"out-{aot}.jsonl"
         done = subprocess.run(
-            [sys.executable, "-c", code, str(tmp_path / "g.jsonl"), str(out)],
+            [sys.executable, "-c", code, str(tmp_path / "g.jsonl"), str(out), *command],
             capture_output=True,
             text=True,
             env=env,
         )
         assert done.returncode == 0, done.stderr
-        seen[aot] = json.loads(done.stdout.strip().splitlines()[-1]) | {"net": out.read_text()}
+        seen[aot] = json.loads(done.stdout.strip().splitlines()[-1]) | {"out": out.read_text()}
     assert seen["1"]["status"] == seen["0"]["status"] == 0
     assert seen["1"]["numba"] is False and seen["0"]["numba"] is True
-    assert seen["1"]["net"] == seen["0"]["net"]
+    assert seen["1"]["out"] == seen["0"]["out"]
+
+
+def test_the_kernel_modules_import_without_numba():
+    modules = [
+        "morphoplast.evaluation.evaluator",
+        "morphoplast.evaluation.rollout_rules",
+        "morphoplast.evaluation.controller",
+        "morphoplast.plasticity.rules",
+        "morphoplast.envs.twins",
+        "morphoplast.envs.twin_pendulum",
+        "morphoplast.envs.twin_mountaincar",
+        "morphoplast.envs.twin_mountaincar_continuous",
+        "morphoplast.development",
+    ]
+    code = f"import importlib, sys; [importlib.import_module(m) for m in {modules!r}]; "
+    code += "print('numba' in sys.modules, 'llvmlite.binding' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["False", "False"]
