@@ -45,6 +45,8 @@ class PartWriter:
                     f"{self.directory} holds a different dataset (its _manifest.json has other "
                     "settings); choose another out= or move it away"
                 )
+            for stale in self.directory.glob(".part-*.tmp"):  # a killed run's unfinished part
+                stale.unlink(missing_ok=True)
             return self
         self.directory.mkdir(parents=True, exist_ok=True)
         atomic_write_text(

@@ -1,7 +1,6 @@
 """GA campaigns end to end: MLflow, compare, kill-and-resume, executors, bad configs."""
 
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -165,27 +164,54 @@ def test_rerun_of_a_finished_campaign_changes_nothing(finished_campaign):
         assert [s for s, _ in metric_steps(uri, run.info.run_id, "best_fitness")] == [0, 1, 2, 3]
 
 
-def test_kill_and_resume_gives_the_uninterrupted_result(tmp_path, finished_campaign):
+# The campaign process kills itself with SIGKILL at a fixed moment of run B/1000's
+# generation 2: a poll of the checkpoint from outside raced the GA (a 10-individual
+# generation takes milliseconds), and the moments that matter are these two.
+KILLED_AT = """
+import os, signal, sys
+from morphoplast.evo import algorithm
+from morphoplast.runs.cli import main
+
+moment, args = sys.argv[1], sys.argv[2:]
+save = algorithm.save_checkpoint
+
+def save_checkpoint(path, run_seed, settings, generation, *rest, **kwargs):
+    victim = path.parent.parts[-2:] == ("B", "1000") and generation == 2
+    if victim and moment == "evaluated":  # its work done, not yet on disk
+        os.kill(os.getpid(), signal.SIGKILL)
+    save(path, run_seed, settings, generation, *rest, **kwargs)
+    if victim and moment == "checkpointed":  # on disk, not yet in MLflow
+        os.kill(os.getpid(), signal.SIGKILL)
+
+algorithm.save_checkpoint = save_checkpoint
+sys.exit(main(args))
+"""
+
+
+@pytest.mark.parametrize("moment", ["evaluated", "checkpointed"])
+def test_kill_and_resume_gives_the_uninterrupted_result(tmp_path, finished_campaign, moment):
     args = campaign_args(tmp_path, "compare=false")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "morphoplast.runs.cli", *args],
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_AT, moment, *args],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=600,
     )
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
     victim = tmp_path / "out" / "B" / "1000" / "checkpoint.json"
-    deadline = time.time() + 600
-    while time.time() < deadline and proc.poll() is None:
-        if victim.exists() and json.loads(victim.read_text())["generation"] >= 1:
-            break
-        time.sleep(0.05)
-    assert proc.poll() is None, "the campaign ended before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert json.loads(victim.read_text())["generation"] < 3  # really killed mid-run
+    on_disk = json.loads(victim.read_text())["generation"]
+    assert on_disk == {"evaluated": 1, "checkpointed": 2}[moment]
+    uri, ref_uri = (f"sqlite:///{d / 'mlflow.db'}" for d in (tmp_path, finished_campaign))
+    ref = campaign_runs(ref_uri)
+    key = next(k for k, r in ref.items() if r.data.tags["condition"] == "B"
+               and r.data.tags["seed"] == "1000")  # fmt: skip
+    run_id = campaign_runs(uri)[key].info.run_id
+    logged = [step for step, _ in metric_steps(uri, run_id, "best_fitness")]
+    assert logged == [0, 1]  # generation 2 is not in MLflow yet
     assert main(args) == 0  # the same command again continues
     assert final_state(tmp_path / "out") == final_state(finished_campaign / "out")
-    uri, ref_uri = (f"sqlite:///{d / 'mlflow.db'}" for d in (tmp_path, finished_campaign))
-    runs, ref = campaign_runs(uri), campaign_runs(ref_uri)
+    runs = campaign_runs(uri)
     assert sorted(runs) == sorted(ref)
     for key in runs:
         for metric in ("best_fitness", "mean_eta", "viable", "best_edges"):

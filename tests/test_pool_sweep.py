@@ -2,11 +2,9 @@
 end to end, kill-and-resume, bad configs, and the golden non-stationary rows via a sweep."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -207,28 +205,54 @@ def _sweep_rows(directory: Path) -> pd.DataFrame:
     return rows.sort_values(["network_id", "eta", "decay"]).reset_index(drop=True)
 
 
-def test_sweep_kill_and_resume_gives_the_same_rows(pool_dir, tmp_path):
+# The sweep process kills itself with SIGKILL at a fixed moment (a poll of the parts from
+# outside raced the sweep): right after its second part, or with its third one written to
+# the temporary file and not yet renamed into place.
+KILLED_AT = """
+import os, signal, sys
+from morphoplast.runs import parts
+from morphoplast.runs.cli import main
+
+moment, args = sys.argv[1], sys.argv[2:]
+write, written = parts.PartWriter.write, []
+
+def die(*_):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+def write_then_maybe_die(self, index, rows):
+    if moment == "writing" and len(written) == 2:
+        parts.os.replace = die
+    write(self, index, rows)
+    written.append(index)
+    if moment == "written" and len(written) == 2:
+        die()
+
+parts.PartWriter.write = write_then_maybe_die
+sys.exit(main(args))
+"""
+
+
+@pytest.mark.parametrize("moment", ["written", "writing"])
+def test_sweep_kill_and_resume_gives_the_same_rows(pool_dir, tmp_path, moment):
     ref = tmp_path / "ref"
     assert main(sweep_args(pool_dir, ref, "analyze=false")) == 0
+    total = len(list((ref / "sweep").glob("part-*.parquet")))
+    assert total > 3
     victim = tmp_path / "victim"
     args = sweep_args(pool_dir, victim, "analyze=false")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "morphoplast.runs.cli", *args],
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_AT, moment, *args],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=300,
     )
-    deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None:
-        if len(list((victim / "sweep").glob("part-*.parquet"))) >= 2:
-            break
-        time.sleep(0.02)
-    assert proc.poll() is None, "the sweep ended before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    total = len(list((ref / "sweep").glob("part-*.parquet")))
-    assert len(list((victim / "sweep").glob("part-*.parquet"))) < total
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert len(list((victim / "sweep").glob("part-*.parquet"))) == 2
+    assert len(list((victim / "sweep").glob(".part-*.tmp"))) == (moment == "writing")
     assert main(args) == 0
     pd.testing.assert_frame_equal(_sweep_rows(victim / "sweep"), _sweep_rows(ref / "sweep"))
+    assert not list((victim / "sweep").glob(".part-*.tmp")), "the unfinished part is tidied"
 
 
 def test_rewards_only_sweep_has_the_same_episodes_and_no_weight_changes(pool_dir, tmp_path):
