@@ -14,7 +14,8 @@
    OFF->ON, dose-response, Acrobot, random-RNN control, and the 270 GA runs: CartPole,
    Acrobot and non-stationary Acrobot, conditions A, B, C x 30, from one whole run of
    each, or ``--ga-generations``) with the published stratum counts, next to the
-   published 7,700 core-hours, which include the GA runs (target: under 100 core-hours).
+   published 7,700 core-hours, which include the GA runs (target: under 100 core-hours,
+   issue 3; issue 14's: under 12).
 3. Runs a real ``morphoplast sweep`` over pool samples of two sizes with two workers and
    prints the peak memory of each, which must not grow with the pool (rows stream to
    Parquet in parts; target under 2 GiB for the 50,000-network primary sweep).
@@ -281,8 +282,8 @@ def main() -> None:
         print(f"  {name:<52} {seconds / 3600:8.2f}")
     print(
         f"  {'total':<52} {total / 3600:8.2f}  (published {PUBLISHED_CORE_HOURS:,}: "
-        f"{PUBLISHED_CORE_HOURS * 3600 / total:.0f}x; target < 100: "
-        f"{'OK' if total / 3600 < 100 else 'ABOVE TARGET'})"
+        f"{PUBLISHED_CORE_HOURS * 3600 / total:.0f}x; targets < 100 and, issue 14's, < 12: "
+        f"{'OK' if total / 3600 < 12 else 'ABOVE TARGET'})"
     )
     print(
         f"  wall time on {args.workers} cores: {total / 3600 / args.workers:.1f} h; "

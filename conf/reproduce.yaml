@@ -3,6 +3,7 @@
 # then one report beside the published values. Resumable: run the same command again.
 scale: smoke
 confirm: false            # required when the projected cost is above one core-hour
+compile: auto             # build the kernels ahead of time first: auto (above one core-hour) | true | false
 executor: processes       # every step's executor group (serial | processes | dask)
 out: outputs/reproduce/${scale}
 tracking_uri: sqlite:///mlflow.db

@@ -7,7 +7,10 @@ each of the paper's numbers beside the published value and the difference
 ``campaign``, ``analyze``) with the scale's overrides, so each resumes as that command
 does: killed at any moment, the same ``reproduce`` continues where it stopped. Before
 starting it prints each step's projected core-hours (from the benchmark rates below) and
-asks for ``confirm=true`` when the total is above an hour.
+asks for ``confirm=true`` when the total is above an hour. A programme that long first
+builds the kernels ahead of time (``morphoplast compile``, a minute or two once per source
+version and CPU; ``compile=auto|true|false``): the built kernels give the same bits and
+ran the evaluations 5-12% faster than numba's JIT on the development machine.
 
 Scales (published sizes: CartPole pool 50,000 valid networks, Acrobot 5,000 genomes,
 control 5 RNNs per non-weak network, 30 GA runs per condition):
@@ -227,6 +230,29 @@ def _run_step(step: Step, executor_overrides: list[str]) -> None:
     getattr(importlib.import_module(f"morphoplast.runs.{module}"), function)(cfg)
 
 
+def builds_first(setting: Any, core_hours: float) -> bool:
+    """Whether ``reproduce`` builds the kernels before its steps (``compile=``)."""
+    if setting == "auto":  # when the programme is long enough to pay for the build
+        return core_hours > 1.0
+    if isinstance(setting, bool):
+        return setting
+    raise UsageError(f"compile must be auto, true or false, got {setting!r}")
+
+
+def build_kernels() -> None:
+    """``morphoplast compile`` unless this source version's build for this CPU is there; a
+    build that fails says why, and the steps run on numba's JIT."""
+    from .. import _jit
+    from .compile import compile_command
+
+    if os.environ.get(_jit.DISABLE_ENV) == "0":
+        print(f"kernels: {_jit.DISABLE_ENV}=0, numba's JIT runs them")
+    elif _jit.aot_table():
+        print(f"kernels: built ahead of time in {_jit.aot_dir()}")
+    else:
+        compile_command(compose("compile", []))
+
+
 def reproduce_command(cfg: DictConfig) -> int:
     if cfg.scale not in SCALES:
         raise UsageError(f"unknown scale {cfg.scale!r}; choose from {', '.join(SCALES)}")
@@ -237,6 +263,7 @@ def reproduce_command(cfg: DictConfig) -> int:
     out = Path(cfg.out)
     steps = plan(cfg.scale, out, cfg.tracking_uri, rates)
     total = sum(s.core_seconds for s in steps) / 3600
+    build = builds_first(cfg.compile, total)
     print(f"morphoplast reproduce scale={cfg.scale}: {len(steps)} steps, outputs in {out}")
     for step in steps:
         print(f"  {step.name:<40} {step.core_seconds / 3600:8.2f} core-hours (projected)")
@@ -247,6 +274,8 @@ def reproduce_command(cfg: DictConfig) -> int:
             f"scale={cfg.scale} is projected at {total:.1f} core-hours; "
             "run again with confirm=true to start"
         )
+    if build:
+        build_kernels()
     executor = [f"executor={cfg.executor}"]
     for i, step in enumerate(steps, 1):
         print(f"[{i}/{len(steps)}] {step.name}", flush=True)

@@ -79,3 +79,40 @@ def test_report_rows_take_ours_from_the_analysis_tables():
     assert table1["oracle gain", "near_perfect"]["ours"] is None  # no such row: ---
     assert table1["capture", "low_mid"]["ours"] is None  # no such column
     assert all(r["ours"] is None for r in rows if r["section"] == "Extended grid")
+
+
+@pytest.mark.parametrize(
+    ("setting", "core_hours", "builds"),
+    [("auto", 0.5, False), ("auto", 5.6, True), (True, 0.5, True), (False, 5.6, False)],
+)
+def test_a_long_programme_builds_the_kernels_first(tmp_path, monkeypatch, setting, core_hours,
+                                                   builds):  # fmt: skip
+    """compile=auto builds ahead of time above one core-hour, before the first step; a
+    build already there is kept, and a failed one leaves the steps to numba's JIT."""
+    from morphoplast import _jit
+    from morphoplast.runs import compile as compile_module
+    from morphoplast.runs import reproduce, reproduce_report
+
+    events = []
+    monkeypatch.setattr(reproduce, "plan", lambda *a: [
+        reproduce.Step("pool cartpole", "pool", [], core_hours * 3600)])  # fmt: skip
+    monkeypatch.setattr(reproduce, "_run_step", lambda step, ex: events.append(step.name))
+    monkeypatch.setattr(reproduce_report, "write_report", lambda *a, **k: tmp_path / "r.md")
+    monkeypatch.setattr(compile_module, "compile_command", lambda cfg: events.append(
+        ("compile", list(cfg.commands))) or 1)  # fmt: skip
+    monkeypatch.setattr(_jit, "aot_table", dict)  # no build yet
+    monkeypatch.delenv(_jit.DISABLE_ENV, raising=False)
+    cfg = compose("reproduce", [f"out={tmp_path}", f"compile={setting}", "confirm=true"])
+    assert reproduce.reproduce_command(cfg) == 0
+    build = [("compile", ["develop", "evaluate"])] if builds else []
+    assert events == [*build, "pool cartpole"]  # a failed build (1): the steps still run
+    events.clear()
+    monkeypatch.setattr(_jit, "aot_table", lambda: {"a kernel": {(): None}})
+    assert reproduce.reproduce_command(cfg) == 0
+    assert events == ["pool cartpole"]  # built already: not again
+
+
+def test_a_bad_compile_setting_fails_before_work(tmp_path):
+    result = cli(tmp_path, "compile=maybe", f"out={tmp_path / 'out'}")
+    assert result.returncode == 2 and "compile must be auto, true or false" in result.stderr
+    assert not (tmp_path / "out").exists()
