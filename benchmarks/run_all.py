@@ -1,9 +1,12 @@
-"""Run every benchmark in turn: ``python benchmarks/run_all.py [--quick]``.
+"""Run every benchmark in turn: ``python benchmarks/run_all.py [--quick] [--reference PATH]``.
 
 --quick shortens the campaign benchmark to 20 generations, the sweep samples (and its GA
-runs to 10 generations) and the development samples.
+runs to 10 generations) and the development samples. --reference PATH (the published
+repository's ``code`` directory, with torch installed) adds ``bench_reference.py``: the
+published sweep job timed beside the project.
 """
 
+import argparse
 import subprocess
 import sys
 from pathlib import Path
@@ -16,27 +19,33 @@ QUICK = {
         "--per-stratum 3 --weak 20 --memory-networks 60 240 --ga-generations 10".split()
     ),
 }
+BENCHMARKS = (
+    "bench_development.py",
+    "bench_startup.py",
+    "bench_envs.py",
+    "bench_controller.py",
+    "bench_evaluator.py",
+    "bench_fast.py",
+    "bench_campaign.py",
+    "bench_sweep.py",
+    "bench_tasks.py",
+    "bench_encodings.py",
+    "bench_rules.py",
+)
 
 
 def main() -> int:
-    quick = "--quick" in sys.argv[1:]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--reference", type=Path)
+    args = parser.parse_args()
+    benchmarks = {name: QUICK.get(name, []) if args.quick else [] for name in BENCHMARKS}
+    if args.reference is not None:
+        benchmarks["bench_reference.py"] = ["--reference", str(args.reference)]
     failed = []
-    for name in (
-        "bench_development.py",
-        "bench_startup.py",
-        "bench_envs.py",
-        "bench_controller.py",
-        "bench_evaluator.py",
-        "bench_fast.py",
-        "bench_campaign.py",
-        "bench_sweep.py",
-        "bench_tasks.py",
-        "bench_encodings.py",
-        "bench_rules.py",
-    ):
+    for name, extra in benchmarks.items():
         print(f"\n===== {name} =====", flush=True)
-        args = QUICK.get(name, []) if quick else []
-        if subprocess.run([sys.executable, str(HERE / name), *args]).returncode:
+        if subprocess.run([sys.executable, str(HERE / name), *extra]).returncode:
             failed.append(name)
     if failed:
         print(f"\nfailed: {', '.join(failed)}")
