@@ -72,7 +72,8 @@ def command_seconds(path: Path, out: Path, runs: int = 3) -> float:
     return best
 
 
-def command_figures(count: int) -> None:
+def command_times(count: int) -> tuple[float, float]:
+    """(start-up s, marginal ms per genome) of ``morphoplast develop`` on ``count`` lines."""
     lines = valid_pool_genomes(count)
     with tempfile.TemporaryDirectory() as tmp:
         one, many = Path(tmp, "one.jsonl"), Path(tmp, "many.jsonl")
@@ -81,7 +82,11 @@ def command_figures(count: int) -> None:
         command_seconds(one, Path(tmp, "out.jsonl"), runs=1)  # numba cache warm
         start_up = command_seconds(one, Path(tmp, "out.jsonl"))
         total = command_seconds(many, Path(tmp, "out.jsonl"))
-    marginal_ms = (total - start_up) / (count - 1) * 1e3
+    return start_up, (total - start_up) / (count - 1) * 1e3
+
+
+def command_figures(count: int) -> None:
+    start_up, marginal_ms = command_times(count)
     ratio = REFERENCE_MS_PER_GENOME / marginal_ms
     verdict = "OK" if ratio >= 200 else "BELOW TARGET"
     print(f"morphoplast develop, {count} valid CartPole pool genomes: start-up {start_up:.2f} s "

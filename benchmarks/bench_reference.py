@@ -1,7 +1,8 @@
 """The published reference's own sweep job beside the project's evaluator, in one process.
 
     python benchmarks/bench_reference.py --reference PATH/TO/MorphoNAS-PL/code
-                                         [--networks 2] [--points 3]
+                                         [--networks 2] [--points 3] [--genomes 100]
+                                         [--tasks cartpole acrobot development]
 
 PATH is the published repository's ``code`` directory (the one holding ``MorphoNAS`` and
 ``MorphoNAS_PL``); it needs torch, gymnasium, networkx and scipy in this interpreter. No
@@ -24,6 +25,11 @@ Per task, on the same competent networks (``bench_evaluator.competent_networks``
 - the ratio, next to the issue's target (300x on both tasks), and whether the reference's
   per-episode rewards (plastic and frozen) equal the project's for the same point.
 
+And development (``--tasks development``, in the default): the reference's growth of the
+first ``--genomes`` valid published CartPole pool genomes (``bench_development``'s), timed
+per genome, against ``morphoplast develop``'s marginal time per genome on
+``--command-genomes`` such lines (issue 14's measure; target 200x).
+
 Run it on one core, e.g. ``taskset -c 0 python benchmarks/bench_reference.py ...``;
 ``MORPHOPLAST_AOT=0`` times the project on numba's JIT where ``morphoplast compile`` has
 built its kernels.
@@ -33,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import sys
 import time
@@ -43,9 +50,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_development import command_times, valid_pool_genomes  # noqa: E402
 from bench_evaluator import DIMS, GRIDS, SEEDS, competent_networks  # noqa: E402
 from golden import load_golden  # noqa: E402
 from morphoplast import _jit  # noqa: E402
+from morphoplast.development import Genome, grow_network  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate  # noqa: E402
 
@@ -89,9 +98,7 @@ def point_index(grid: Points, eta: float, decay: float) -> int:
 def time_development(genome_cls, grid_cls, genome_dict: dict) -> float:
     """Seconds of the reference's development of one genome (what each job call repeats)."""
     start = time.perf_counter()
-    grid = grid_cls(genome_cls.from_dict(genome_dict))
-    grid.run_simulation(verbose=False)
-    grid.get_graph()
+    _reference_graph(genome_cls, grid_cls, genome_dict)
     return time.perf_counter() - start
 
 
@@ -206,14 +213,49 @@ def bench_task(task: str, args) -> None:
           f"baseline equal for {same_frozen}/{total} (per-episode, all 20 seeds)")  # fmt: skip
 
 
+def bench_development(args) -> None:
+    """The reference's growth of the first valid published CartPole pool genomes, against
+    ``morphoplast develop``'s marginal time per genome on such lines (issue 14's measure)."""
+    genome_cls = importlib.import_module("MorphoNAS.genome").Genome
+    grid_cls = importlib.import_module("MorphoNAS.grid").Grid
+    lines = valid_pool_genomes(args.genomes)
+    seconds, same = [], 0
+    for line in lines:
+        genome = json.loads(line)
+        seconds.append(time_development(genome_cls, grid_cls, genome))
+        graph = _reference_graph(genome_cls, grid_cls, genome)
+        ours = grow_network(Genome.from_dict(genome), *DIMS["cartpole"])
+        same += (graph.number_of_nodes(), graph.number_of_edges()) == (ours.n_neurons,
+                                                                         ours.n_edges)  # fmt: skip
+    ref_ms = float(np.mean(seconds)) * 1e3
+    start_up, marginal_ms = command_times(args.command_genomes)
+    ratio = ref_ms / marginal_ms
+    print(f"\ndevelopment, valid CartPole pool genomes: reference {ref_ms:.1f} ms per genome "
+          f"(Grid, run_simulation, get_graph; the first {len(lines)}; the same neuron and "
+          f"edge counts as the project's for {same}/{len(lines)}); morphoplast develop "
+          f"{marginal_ms:.2f} ms per genome marginal on {args.command_genomes} lines "
+          f"(start-up {start_up:.2f} s): {ratio:.0f}x (issue target >= 200x: "
+          f"{'met' if ratio >= 200 else 'NOT met'})")  # fmt: skip
+
+
+def _reference_graph(genome_cls, grid_cls, genome_dict: dict):
+    grid = grid_cls(genome_cls.from_dict(genome_dict))
+    grid.run_simulation(verbose=False)
+    return grid.get_graph()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reference", required=True, type=Path,
                         help="the published repository's code/ directory")  # fmt: skip
     parser.add_argument("--networks", type=int, default=2)
     parser.add_argument("--points", type=int, default=3)
-    parser.add_argument("--tasks", nargs="+", default=list(SWEEP_MODULES),
-                        choices=list(SWEEP_MODULES))  # fmt: skip
+    parser.add_argument("--tasks", nargs="+", default=[*SWEEP_MODULES, "development"],
+                        choices=[*SWEEP_MODULES, "development"])  # fmt: skip
+    parser.add_argument("--genomes", type=int, default=100,
+                        help="pool genomes the reference develops")  # fmt: skip
+    parser.add_argument("--command-genomes", type=int, default=2000,
+                        help="lines of the project's develop command")  # fmt: skip
     args = parser.parse_args()
     code = args.reference.resolve()
     if not (code / "MorphoNAS").is_dir() or not (code / "MorphoNAS_PL").is_dir():
@@ -227,7 +269,10 @@ def main() -> None:
           f"this process may use {cores} core(s)")  # fmt: skip
     start = time.perf_counter()
     for task in args.tasks:
-        bench_task(task, args)
+        if task == "development":
+            bench_development(args)
+        else:
+            bench_task(task, args)
     print(f"\ntotal {time.perf_counter() - start:.0f} s")
 
 
