@@ -69,5 +69,10 @@ def error_record(line: int, error: Exception) -> dict[str, Any]:
     return {"line": line, "error": str(error)}
 
 
+# json.dumps's own output; records are trees of plain values, so the encoder need not
+# keep every container's id to detect cycles (a tenth of a developed network's line)
+_ENCODE = json.JSONEncoder(check_circular=False).encode
+
+
 def write_jsonl_line(fh: TextIO, record: dict[str, Any]) -> None:
-    fh.write(json.dumps(record) + "\n")
+    fh.write(_ENCODE(record) + "\n")
