@@ -98,7 +98,9 @@ def point_index(grid: Points, eta: float, decay: float) -> int:
 def time_development(genome_cls, grid_cls, genome_dict: dict) -> float:
     """Seconds of the reference's development of one genome (what each job call repeats)."""
     start = time.perf_counter()
-    _reference_graph(genome_cls, grid_cls, genome_dict)
+    grid = grid_cls(genome_cls.from_dict(genome_dict))
+    grid.run_simulation(verbose=False)
+    grid.get_graph()
     return time.perf_counter() - start
 
 
@@ -215,33 +217,38 @@ def bench_task(task: str, args) -> None:
 
 def bench_development(args) -> None:
     """The reference's growth of the first valid published CartPole pool genomes, against
-    ``morphoplast develop``'s marginal time per genome on such lines (issue 14's measure)."""
+    ``morphoplast develop``'s marginal time per genome on such lines (issue 14's measure).
+    Timed twice on the reference's side: the growth alone, and with its propagator (its
+    ``create_propagator``: the diameter and thinking time ``develop`` writes too)."""
     genome_cls = importlib.import_module("MorphoNAS.genome").Genome
     grid_cls = importlib.import_module("MorphoNAS.grid").Grid
+    create_propagator = importlib.import_module(SWEEP_MODULES["cartpole"]).create_propagator
     lines = valid_pool_genomes(args.genomes)
-    seconds, same = [], 0
+    grown, ready, same = [], [], 0
     for line in lines:
         genome = json.loads(line)
-        seconds.append(time_development(genome_cls, grid_cls, genome))
-        graph = _reference_graph(genome_cls, grid_cls, genome)
+        start = time.perf_counter()
+        grid = grid_cls(genome_cls.from_dict(genome))
+        grid.run_simulation(verbose=False)
+        graph = grid.get_graph()
+        grown.append(time.perf_counter() - start)
+        propagator = create_propagator(grid)
+        ready.append(time.perf_counter() - start)
         ours = grow_network(Genome.from_dict(genome), *DIMS["cartpole"])
-        same += (graph.number_of_nodes(), graph.number_of_edges()) == (ours.n_neurons,
-                                                                         ours.n_edges)  # fmt: skip
-    ref_ms = float(np.mean(seconds)) * 1e3
+        same += (graph.number_of_nodes(), graph.number_of_edges(),
+                 propagator.network_thinking_time) == (ours.n_neurons, ours.n_edges,
+                                                       ours.thinking_steps)  # fmt: skip
     start_up, marginal_ms = command_times(args.command_genomes)
-    ratio = ref_ms / marginal_ms
-    print(f"\ndevelopment, valid CartPole pool genomes: reference {ref_ms:.1f} ms per genome "
-          f"(Grid, run_simulation, get_graph; the first {len(lines)}; the same neuron and "
-          f"edge counts as the project's for {same}/{len(lines)}); morphoplast develop "
-          f"{marginal_ms:.2f} ms per genome marginal on {args.command_genomes} lines "
-          f"(start-up {start_up:.2f} s): {ratio:.0f}x (issue target >= 200x: "
-          f"{'met' if ratio >= 200 else 'NOT met'})")  # fmt: skip
-
-
-def _reference_graph(genome_cls, grid_cls, genome_dict: dict):
-    grid = grid_cls(genome_cls.from_dict(genome_dict))
-    grid.run_simulation(verbose=False)
-    return grid.get_graph()
+    print(f"\ndevelopment, the first {len(lines)} valid CartPole pool genomes (the reference's "
+          f"neurons, edges and thinking time are the project's for {same}/{len(lines)}); "
+          f"morphoplast develop {marginal_ms:.2f} ms per genome marginal on "
+          f"{args.command_genomes} lines (start-up {start_up:.2f} s)")  # fmt: skip
+    for what, seconds in (("Grid, run_simulation, get_graph", grown),
+                          ("and create_propagator (diameter, thinking time)", ready)):  # fmt: skip
+        ref_ms = float(np.mean(seconds)) * 1e3
+        ratio = ref_ms / marginal_ms
+        print(f"  reference {ref_ms:6.1f} ms per genome ({what}): {ratio:.0f}x "
+              f"(issue target >= 200x: {'met' if ratio >= 200 else 'NOT met'})")  # fmt: skip
 
 
 def main() -> None:
