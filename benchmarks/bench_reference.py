@@ -269,7 +269,10 @@ def main() -> None:
         parser.error(f"{code} holds no MorphoNAS/ and MorphoNAS_PL/")
     sys.path.insert(0, str(code))
     warnings.filterwarnings("ignore", module="gymnasium")
-    import torch
+    try:
+        import torch
+    except ImportError:
+        parser.error("the reference needs torch in this interpreter (pip install torch)")
 
     cores = len(os.sched_getaffinity(0))
     print(f"reference: {code}; torch {torch.__version__}, {torch.get_num_threads()} thread(s); "
