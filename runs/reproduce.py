@@ -10,7 +10,7 @@ starting it prints each step's projected core-hours (from the benchmark rates be
 asks for ``confirm=true`` when the total is above an hour. A programme that long first
 builds the kernels ahead of time (``morphoplast compile``, a minute or two once per source
 version and CPU; ``compile=auto|true|false``): the built kernels give the same bits and
-ran the evaluations 5-12% faster than numba's JIT on the development machine.
+ran the evaluations 2-12% faster than numba's JIT on the development machine.
 
 Scales (published sizes: CartPole pool 50,000 valid networks, Acrobot 5,000 genomes,
 control 5 RNNs per non-weak network, 30 GA runs per condition):
