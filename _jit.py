@@ -268,9 +268,23 @@ def _value_key(x: Any) -> str | None:
 
 
 def c_function(symbol: str, name: str, c_type: str = "double", n_args: int = 1) -> str:
-    """Note that compiled code calls C's ``name`` (``c_type`` of ``n_args`` ``c_type``s)
-    under the private ``symbol``; returns ``symbol``."""
+    """The C math library's ``name`` (``c_type`` of ``n_args`` ``c_type``s) under the private
+    ``symbol``, which LLVM knows nothing of (it never folds or vectorises the call): bound
+    with llvmlite when numba is first needed, before any kernel calling it is compiled or
+    loaded from the cache, and defined in C by the ahead-of-time build. Returns ``symbol``."""
+    import ctypes
+    import ctypes.util
+
+    libm = ctypes.CDLL(ctypes.util.find_library("m"))
+    address = ctypes.cast(getattr(libm, name), ctypes.c_void_p).value
     C_FUNCTIONS[symbol] = (name, c_type, n_args)
+
+    @on_numba
+    def bind() -> None:
+        import llvmlite.binding as llvm
+
+        llvm.add_symbol(symbol, address)
+
     return symbol
 
 

@@ -13,37 +13,22 @@ constant exponent, and with SVML installed numba would vectorise ``math.cos``
 to a different implementation.  So the three functions are bound to private
 symbol names (``morphoplast_libm_*``) that LLVM knows nothing about: a call
 to them is a plain call into libm, never folded, contracted or vectorised.
-The symbols are registered with llvmlite when numba is first needed (``_jit.on_numba``),
-before any code that uses them is compiled or loaded from numba's cache; the
-ahead-of-time build defines them in C (``_jit.c_function``).
+``_jit.c_function`` registers the symbols with llvmlite when numba is first needed,
+before any code that uses them is compiled or loaded from numba's cache, and the
+ahead-of-time build defines them in C.
 """
-
-import ctypes
-import ctypes.util
 
 from llvmlite import ir
 
-from .._jit import c_function, intrinsic, lazy_module, on_numba
+from .._jit import c_function, intrinsic, lazy_module
 
 types = lazy_module("numba.core.types")
 cgutils = lazy_module("numba.core.cgutils")
 
-_LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
-
 
 def _register(name: str, c_type: str = "double", n_args: int = 1) -> str:
-    """Expose libm's ``name`` to numba-compiled code under a private symbol name (and to
-    the ahead-of-time build)."""
-    symbol = c_function(f"morphoplast_libm_{name}", name, c_type, n_args)
-    address = ctypes.cast(getattr(_LIBM, name), ctypes.c_void_p).value
-
-    @on_numba  # before any kernel that calls it is compiled or loaded from the cache
-    def bind() -> None:
-        import llvmlite.binding as llvm
-
-        llvm.add_symbol(symbol, address)
-
-    return symbol
+    """libm's ``name`` under the private symbol ``morphoplast_libm_<name>``."""
+    return c_function(f"morphoplast_libm_{name}", name, c_type, n_args)
 
 
 _COS = _register("cos")

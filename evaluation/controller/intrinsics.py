@@ -8,14 +8,12 @@ numba options every controller kernel compiles with (``_JIT``).
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import os
 
 import numpy as np
 from llvmlite import ir
 
-from ..._jit import c_function, intrinsic, lazy_module, on_numba
+from ..._jit import c_function, intrinsic, lazy_module
 
 types = lazy_module("numba.core.types")
 cgutils = lazy_module("numba.core.cgutils")
@@ -71,15 +69,7 @@ _bits_f64 = _bitcast("int64", "float64", "_bits_f64")
 # glibc's tanh under a private symbol: ``math.tanh`` in numba is the same
 # libm function today, but LLVM may constant-fold or (with SVML) vectorise a
 # call it recognises; a call to an unknown symbol is always the real thing.
-_LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
 _TANH_SYMBOL = c_function("morphoplast_libm_tanh", "tanh")
-
-
-@on_numba  # before any kernel that calls it is compiled or loaded from the cache
-def _bind_tanh() -> None:
-    import llvmlite.binding as llvm
-
-    llvm.add_symbol(_TANH_SYMBOL, ctypes.cast(_LIBM.tanh, ctypes.c_void_p).value)
 
 
 @intrinsic
