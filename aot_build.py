@@ -140,12 +140,17 @@ def entry_function(kernel: _jit.Kernel, arity: int) -> Callable:
     return namespace["entry"]
 
 
-def build(commands: Iterable[str] = tuple(WARM_UPS), directory: Path | None = None) -> Path:
-    """Build the kernels of ``commands`` into ``directory`` (default: this source version's
-    and CPU's, where the commands look). Returns the directory."""
+def check_commands(commands: Iterable[str]) -> None:
+    """A ValueError naming any of ``commands`` that has no ahead-of-time build."""
     unknown = sorted(set(commands) - set(WARM_UPS))
     if unknown:
         raise ValueError(f"no ahead-of-time build for {unknown}; known: {sorted(WARM_UPS)}")
+
+
+def build(commands: Iterable[str] = tuple(WARM_UPS), directory: Path | None = None) -> Path:
+    """Build the kernels of ``commands`` into ``directory`` (default: this source version's
+    and CPU's, where the commands look). Returns the directory."""
+    check_commands(commands)
     directory = Path(directory) if directory is not None else _jit.aot_dir()
     with recording() as calls:
         for command in commands:

@@ -95,12 +95,18 @@ def point_index(grid: Points, eta: float, decay: float) -> int:
     return int(hit[0])
 
 
-def time_development(genome_cls, grid_cls, genome_dict: dict) -> float:
-    """Seconds of the reference's development of one genome (what each job call repeats)."""
-    start = time.perf_counter()
+def reference_growth(genome_cls, grid_cls, genome_dict: dict):
+    """(grid, graph): the reference's development of one genome (what each job call
+    repeats)."""
     grid = grid_cls(genome_cls.from_dict(genome_dict))
     grid.run_simulation(verbose=False)
-    grid.get_graph()
+    return grid, grid.get_graph()
+
+
+def time_development(genome_cls, grid_cls, genome_dict: dict) -> float:
+    """Seconds of ``reference_growth``."""
+    start = time.perf_counter()
+    reference_growth(genome_cls, grid_cls, genome_dict)
     return time.perf_counter() - start
 
 
@@ -228,9 +234,7 @@ def bench_development(args) -> None:
     for line in lines:
         genome = json.loads(line)
         start = time.perf_counter()
-        grid = grid_cls(genome_cls.from_dict(genome))
-        grid.run_simulation(verbose=False)
-        graph = grid.get_graph()
+        grid, graph = reference_growth(genome_cls, grid_cls, genome)
         grown.append(time.perf_counter() - start)
         propagator = create_propagator(grid)
         ready.append(time.perf_counter() - start)

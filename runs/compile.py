@@ -12,14 +12,13 @@ from .errors import UsageError
 
 
 def compile_command(cfg: DictConfig) -> int:
-    from .. import aot_build
+    from .. import _jit, aot_build
 
     commands = list(cfg.commands)
-    unknown = sorted(set(commands) - set(aot_build.WARM_UPS))
-    if unknown:
-        raise UsageError(
-            f"commands: no ahead-of-time build for {unknown}; known: {sorted(aot_build.WARM_UPS)}"
-        )
+    try:
+        aot_build.check_commands(commands)
+    except ValueError as exc:  # a usage error, before the build's own failures below
+        raise UsageError(f"commands: {exc}") from None
     start = time.perf_counter()
     try:
         directory = aot_build.build(commands)
@@ -27,7 +26,7 @@ def compile_command(cfg: DictConfig) -> int:
         print(f"compile: the build failed ({type(exc).__name__}: {exc}); the commands "
               "keep running on numba's JIT", file=sys.stderr)  # fmt: skip
         return 1
-    index = json.loads((directory / "index.json").read_text())
+    index = json.loads((directory / _jit.INDEX).read_text())
     n = sum(map(len, index["kernels"].values()))
     print(
         f"compile: {n} kernel signature(s) of {', '.join(commands)} built in "

@@ -72,8 +72,7 @@ def build(tmp_path_factory):
         qualname: {key: counted(qualname, f) for key, f in entries.items()}
         for qualname, entries in _jit.load_build(directory).items()
     }
-    _jit.forget_build()
-    _jit._aot_table = table
+    use_table(table)
     yield base, directory, calls
     _jit.forget_build()
 
@@ -152,15 +151,19 @@ def test_a_build_evaluates_the_golden_networks_to_the_references_rewards(build):
     assert calls["morphoplast.evaluation.rollout.rollout_points"] - before == n == 40
 
 
+def use_table(table: dict) -> None:
+    """Kernels look their builds up in ``table`` from their next call."""
+    _jit.forget_build()
+    _jit._aot_table = table
+
+
 def test_a_build_evaluates_plastic_points_as_the_jit_does(build):
     _, _, calls = build
     points = Points([0.0, 0.05, -0.02, 0.1], [0.0, 0.01, 0.05, 0.0], [0, 0, OFF_ON, 0])
     runs = {}
+    table = _jit._aot_table
     for aot in (True, False):
-        table = _jit._aot_table
-        _jit._aot_table = table if aot else {}  # {}: no build, the JIT
-        for kernel in _jit._KERNELS.values():
-            kernel._aot = None
+        use_table(table if aot else {})  # {}: no build, the JIT
         before = calls.get("morphoplast.evaluation.rollout.rollout_points", 0)
         for r in load_golden("cartpole_plastic")[:4]:
             net = grow_network(Genome.from_dict(r["genome"]), 4, 2)
@@ -170,9 +173,7 @@ def test_a_build_evaluates_plastic_points_as_the_jit_does(build):
                 runs.setdefault(aot, []).append((ev.rewards.tolist(), ev.mean_abs_dw.tolist()))
         used = calls.get("morphoplast.evaluation.rollout.rollout_points", 0) - before
         assert used == (8 if aot else 0)
-        _jit._aot_table = table
-        for kernel in _jit._KERNELS.values():
-            kernel._aot = None
+    use_table(table)
     assert runs[True] == runs[False]
 
 
