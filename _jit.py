@@ -229,6 +229,13 @@ def kernel_named(qualname: str) -> Kernel:
     return _KERNELS[qualname]
 
 
+def _array_key(x: np.ndarray) -> str:
+    f = x.flags
+    layout = "C" if f.c_contiguous else "F" if f.f_contiguous else "A"
+    access = ("w" if f.writeable else "r") + ("" if f.aligned else "u")
+    return f"{x.dtype.str}/{x.ndim}{layout}{access}"
+
+
 def argument_key(args: tuple) -> tuple | None:
     """What numba's typeof would tell apart of ``args``, in plain Python (None: a kind of
     argument the AOT builds do not take)."""
@@ -241,13 +248,20 @@ def argument_key(args: tuple) -> tuple | None:
     return tuple(key)
 
 
+# an array's key by (dtype, ndim, its flags that the key reads): the key costs about a
+# third of a microsecond to make, per array argument of every call from Python
+_ARRAY_KEYS: dict[tuple, str] = {}
+_KEY_FLAGS = 0x1 | 0x2 | 0x100 | 0x400  # C and F contiguous, aligned, writeable
+
+
 def _value_key(x: Any) -> str | None:
     t = type(x)
     if t is np.ndarray:
-        f = x.flags
-        layout = "C" if f.c_contiguous else "F" if f.f_contiguous else "A"
-        access = ("w" if f.writeable else "r") + ("" if f.aligned else "u")
-        return f"{x.dtype.str}/{x.ndim}{layout}{access}"
+        memo = (x.dtype, x.ndim, x.flags.num & _KEY_FLAGS)
+        key = _ARRAY_KEYS.get(memo)
+        if key is None:
+            key = _ARRAY_KEYS[memo] = _array_key(x)
+        return key
     if t is float:
         return "float"
     if t is bool:

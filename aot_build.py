@@ -26,12 +26,13 @@ from . import _jit
 
 
 def warm_up_develop() -> None:
-    """Development and the controller read off it, for small and larger grids."""
+    """Development, the controller read off it and its JSON line, for small and larger
+    grids."""
     from .development import controller_network, develop, random_genome
 
-    for seed, size in ((1, 10), (2, 20)):
+    for seed, size in ((1, 10), (34, 10), (2, 20)):  # seed 34's adds self-loops (finish)
         connections = develop(random_genome(seed, size, size), limits=None)
-        controller_network(connections, 4, 2)
+        controller_network(connections, 4, 2).to_json()
 
 
 def evaluable_genome_json(task: str) -> str:

@@ -267,8 +267,13 @@ def _validate(g: Genome) -> None:
         if not (0.0 <= value <= 1.0):  # also rejects NaN
             raise GenomeError(f"genome field {name!r}: {value!r} is outside [0, 1]")
     n = g.num_morphogens
-    for name, shape in zip(ARRAYS, ((n,), (n,), (n, n), (n, 3, 3)), strict=True):
-        arr = np.asarray(getattr(g, name), dtype=np.float64)
+    shapes = ((n,), (n,), (n, n), (n, 3, 3))
+    arrays = [np.asarray(getattr(g, name), dtype=np.float64) for name in ARRAYS]
+    if [arr.shape for arr in arrays] == list(shapes):  # one check of all the values
+        every = np.concatenate([arr.ravel() for arr in arrays])
+        if ((every >= 0.0) & (every <= 1.0)).all():
+            return
+    for name, arr, shape in zip(ARRAYS, arrays, shapes, strict=True):  # the first error
         if arr.shape != shape:
             raise GenomeError(
                 f"genome field {name!r}: shape {arr.shape} does not match num_morphogens "

@@ -670,13 +670,42 @@ def last_event_of_each_pair_numpy(source, target, n_ids):
     return key.size - 1 - last_from_end
 
 
+@njit(cache=True)
+def final_arrays(events_src, events_tgt, events_w, n_events, n_ids, axon_len):
+    """(source, target, weight, neuron_ids, isolated) of a grown grid: every connected
+    pair with its last weight (a repeated pair overwrites), sorted by (source, target);
+    the neuron ids ascending; those of them that no connection reaches."""
+    last = last_event_of_each_pair(events_src[:n_events], events_tgt[:n_events], n_ids)
+    source, target, weight = events_src[last], events_tgt[last], events_w[last]
+    neuron_ids = np.flatnonzero(axon_len).astype(np.int64)
+    has_input = np.zeros(n_ids, dtype=np.bool_)
+    has_input[target] = True
+    isolated = neuron_ids[~has_input[neuron_ids]]
+    return source, target, weight, neuron_ids, isolated
+
+
+@njit(cache=True)
+def with_self_loops(source, target, weight, cells, loop_weights, n_ids):
+    """The connections with a new (cell, cell) pair of each of ``cells`` (none there yet),
+    sorted by (source, target) again."""
+    source = np.concatenate((source, cells))
+    target = np.concatenate((target, cells))
+    weight = np.concatenate((weight, loop_weights))
+    order = np.argsort(source * n_ids + target)  # the pairs are distinct
+    return source[order], target[order], weight[order]
+
+
+def _final_arrays(state: GridState):
+    return final_arrays(
+        state.event_source, state.event_target, state.event_weight, state.n_events,
+        int(state.counters[0]), state.axon_len
+    )  # fmt: skip
+
+
 def final_connections(state: GridState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(source, target, weight) of every connected pair, its last weight (a repeated pair
     overwrites), sorted by (source, target)."""
-    k = state.n_events
-    source, target = state.event_source[:k], state.event_target[:k]
-    last = last_event_of_each_pair(source, target, int(state.counters[0]))
-    return source[last], target[last], state.event_weight[:k][last]
+    return _final_arrays(state)[:3]
 
 
 def final_weights(state: GridState) -> dict[tuple[int, int], float]:
@@ -688,33 +717,28 @@ def final_weights(state: GridState) -> dict[tuple[int, int], float]:
 
 def finish(state: GridState, genome: Genome) -> Connections:
     """The final self-connection step (spec section 2) and the network's arrays."""
-    source, target, weight = final_connections(state)
-    neuron_ids = state.neuron_ids()
-    _, _, _, conn, wgt = morphogen_roles(genome.num_morphogens)
+    source, target, weight, neuron_ids, isolated = _final_arrays(state)
     fraction = genome.self_connect_isolated_neurons_fraction
     if fraction > 0:
-        has_input = np.zeros(int(state.counters[0]), dtype=bool)
-        has_input[target] = True
-        isolated = neuron_ids[~has_input[neuron_ids]].tolist()
-        count = int(len(isolated) * fraction)
-        loops = []  # an isolated neuron has no (cell, cell) pair yet: these are new pairs
-        for cell in shuffled(isolated, genome.development_seed())[:count]:
-            x, y = state.position[cell]
+        _, _, _, conn, wgt = morphogen_roles(genome.num_morphogens)
+        count = int(isolated.size * fraction)
+        cells, loop_weights = [], []
+        for cell in shuffled(isolated.tolist(), genome.development_seed())[:count]:
+            x, y = state.position[cell].tolist()
             if state.morphogens[conn, x, y] >= genome.axon_connect_threshold:
-                loops.append((cell, max(0.01, float(state.morphogens[wgt, x, y]))))
-        if loops:
-            cells = np.array([c for c, _ in loops], dtype=np.int64)
-            source = np.concatenate([source, cells])
-            target = np.concatenate([target, cells])
-            weight = np.concatenate([weight, [w for _, w in loops]])
-            order = np.lexsort((target, source))
-            source, target, weight = source[order], target[order], weight[order]
+                cells.append(cell)
+                loop_weights.append(max(0.01, float(state.morphogens[wgt, x, y])))
+        if cells:
+            source, target, weight = with_self_loops(
+                source, target, weight, np.array(cells, dtype=np.int64),
+                np.array(loop_weights), int(state.counters[0])
+            )  # fmt: skip
     return Connections(
         neuron_ids=neuron_ids,
-        positions=state.position[neuron_ids].copy(),
-        source=source.astype(np.int64),
-        target=target.astype(np.int64),
-        weight=weight.astype(np.float64),
+        positions=state.position[neuron_ids],
+        source=source,
+        target=target,
+        weight=weight,
     )
 
 

@@ -70,7 +70,7 @@ def develop_command(cfg: DictConfig) -> int:
         ):
             try:
                 net = grow(genome_of(record), spec, limits)
-                write_jsonl_line(out, net.to_record())
+                out.write(net.to_json() + "\n")  # write_jsonl_line's text, faster
             except GenomeError as exc:
                 failures += 1
                 write_jsonl_line(out, error_record(line, exc))

@@ -131,8 +131,8 @@ def test_a_build_develops_the_golden_networks_bit_for_bit(build):
             assert_network_matches(record, net)
     used = {k: calls.get(k, 0) - before.get(k, 0) for k in calls}
     assert used["morphoplast.development.grow.advance"] == 80
-    assert used["morphoplast.development.grow.last_event_of_each_pair"] == 80
-    assert used["morphoplast.development.network._bfs_diameter"] >= 1
+    assert used["morphoplast.development.grow.final_arrays"] == 80
+    assert used["morphoplast.development.network._controller_arrays"] == 80
 
 
 def test_a_build_evaluates_the_golden_networks_to_the_references_rewards(build):

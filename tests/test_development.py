@@ -204,3 +204,37 @@ def test_last_event_of_each_pair_equals_its_numpy_version():
         if k:  # each kept event is its pair's last, and every pair is kept once
             pairs = set(zip(source.tolist(), target.tolist(), strict=True))
             assert len(got) == len(pairs)
+
+
+def test_network_json_is_json_dumps_of_its_record():
+    """``Network.to_json`` writes the edge list itself: the same text as json.dumps of
+    ``to_record`` on the golden networks (as ``develop`` grows them, dominant morphogens
+    included) and on edge lists that development never makes: unsorted pairs, repeated
+    pairs with other weights, negative, +-0, subnormal, NaN and infinite weights, negative
+    and huge ids, no edges."""
+    import json
+
+    from morphoplast.development.dominant import develop_with_dominant
+
+    for name, dims in (("cartpole_networks", (4, 2)), ("acrobot_networks", (6, 3))):
+        for record in load_golden(name)[:60]:
+            net = develop_with_dominant(Genome.from_dict(record["genome"]), *dims)
+            assert net.to_json() == json.dumps(net.to_record())
+    rng = np.random.default_rng(5)
+    specials = [0.0, -0.0, 5e-324, -1.5, np.nan, np.inf, -np.inf, 0.1, 1e300, 2.0**-1074]
+    for case in range(300):
+        n = int(rng.integers(1, 12))
+        ids = np.sort(rng.choice([-(2**62), -7, 0, 1, 2, 10**6, 2**62, *range(3, 40)], n,
+                                 replace=False))  # fmt: skip
+        e = int(rng.integers(0, 3 * n)) if case else 0
+        weight = rng.choice(specials, e) if case % 2 else rng.normal(size=e)
+        net = Network(
+            neuron_ids=ids.astype(np.int64),
+            pre=rng.integers(0, n, e),
+            post=rng.integers(0, n, e),
+            weight=weight,
+            diameter=int(rng.integers(0, 5)),
+            inputs=np.arange(min(n, 2)),
+            outputs=np.arange(n - 1, n),
+        )
+        assert net.to_json() == json.dumps(net.to_record()), case
