@@ -291,20 +291,18 @@ def _bfs_diameter(n, starts, targets):
     """max over sources of the BFS depth (CSR adjacency: targets[starts[i]:starts[i+1]]).
     The BFSs of 64 sources run at once, one bit each: ``reached[v]`` holds the sources
     that have reached v, ``frontier[v]`` those that reached it at the current depth; the
-    deepest depth at which any source reaches a new neuron is the diameter. Only neurons
-    with an out-edge are sources (the others reach nothing: often one batch fewer)."""
-    sources = np.flatnonzero(starts[1:] > starts[:-1])
+    deepest depth at which any source reaches a new neuron is the diameter."""
     reached = np.zeros(n, dtype=np.uint64)
     frontier = np.zeros(n, dtype=np.uint64)
     arrived = np.zeros(n, dtype=np.uint64)
     longest = 0
-    for first in range(0, sources.size, 64):
+    for first in range(0, n, 64):
         reached[:] = 0
         frontier[:] = 0
-        for j in range(min(64, sources.size - first)):
+        for j in range(min(64, n - first)):
             bit = np.uint64(1) << np.uint64(j)
-            reached[sources[first + j]] = bit
-            frontier[sources[first + j]] = bit
+            reached[first + j] = bit
+            frontier[first + j] = bit
         depth = 0
         while True:
             arrived[:] = 0
