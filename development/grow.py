@@ -262,7 +262,7 @@ def differentiate(differentiation, threshold, progenitor, neuron, axon, axon_len
                 axon_len[cell] = 1
 
 
-@njit(cache=True, _nrt=False)
+@njit(inline="always", cache=True, _nrt=False)
 def connection_weight(Mw, sx, sy, tx, ty):
     """max(0.01, Mw/(1+d)) for a source at (sx, sy) and a target at (tx, ty), replaced by
     max(0.01, Mw/S) when the target's neighbourhood sum S > 0."""
@@ -301,7 +301,7 @@ def with_event_room(events_src, events_tgt, events_w, used, room):
     return src, tgt, w
 
 
-@njit(cache=True, _nrt=False)
+@njit(inline="always", cache=True, _nrt=False)
 def axon_step(
     cell,
     guidance,
@@ -393,6 +393,54 @@ def grow_axons(
             counters[1] += 1
 
 
+@njit(cache=True, _nrt=False)
+def _fixed_field_connections(
+    cell,
+    n_steps,
+    guidance,
+    connect,
+    growth_threshold,
+    connect_threshold,
+    neuron,
+    axon,
+    axon_len,
+    on_axon_mark,
+    first_step,
+    first_target,
+    second_step,
+    second_target,
+    period,
+    repeats,
+):
+    """``grow_axons_in_fixed_fields``' simulation of one axon (no allocation, so no
+    reference counting of the arrays around each inlined ``axon_step``); returns its
+    connection count."""
+    t = 0
+    while t < n_steps:
+        t += 1
+        target = axon_step(
+            cell, guidance, connect, growth_threshold, connect_threshold, neuron, axon,
+            axon_len, on_axon_mark
+        )  # fmt: skip
+        if target < 0:
+            return 1 if first_step[cell] > 0 else 0
+        if target == 0:
+            continue
+        if first_step[cell] == 0:
+            first_step[cell], first_target[cell] = t, target
+            continue
+        second_step[cell], second_target[cell] = t, target
+        period[cell] = t - first_step[cell]
+        repeats[cell] = (n_steps - t) // period[cell]
+        for _ in range((n_steps - t) % period[cell]):  # fewer steps than a period:
+            axon_step(  # growth only, no connection
+                cell, guidance, connect, growth_threshold, connect_threshold, neuron,
+                axon, axon_len, on_axon_mark
+            )  # fmt: skip
+        return 2 + repeats[cell]
+    return 1 if first_step[cell] > 0 else 0
+
+
 @njit(cache=True)
 def grow_axons_in_fixed_fields(
     n_steps,
@@ -434,33 +482,12 @@ def grow_axons_in_fixed_fields(
     repeats = np.zeros(n_cells, np.int64)
     total = 0
     for cell in range(1, n_cells):
-        if axon_len[cell] == 0:
-            continue
-        t = 0
-        while t < n_steps:
-            t += 1
-            target = axon_step(
-                cell, guidance, connect, growth_threshold, connect_threshold, neuron, axon,
-                axon_len, on_axon_mark
+        if axon_len[cell] > 0:
+            total += _fixed_field_connections(
+                cell, n_steps, guidance, connect, growth_threshold, connect_threshold,
+                neuron, axon, axon_len, on_axon_mark, first_step, first_target, second_step,
+                second_target, period, repeats
             )  # fmt: skip
-            if target < 0:
-                break
-            if target == 0:
-                continue
-            total += 1
-            if first_step[cell] == 0:
-                first_step[cell], first_target[cell] = t, target
-                continue
-            second_step[cell], second_target[cell] = t, target
-            period[cell] = t - first_step[cell]
-            repeats[cell] = (n_steps - t) // period[cell]
-            total += repeats[cell]
-            for _ in range((n_steps - t) % period[cell]):  # fewer steps than a period:
-                axon_step(  # growth only, no connection
-                    cell, guidance, connect, growth_threshold, connect_threshold, neuron,
-                    axon, axon_len, on_axon_mark
-                )  # fmt: skip
-            break
     # the events in the order the steps would append them: by step, and by cell within a
     # step. A counting sort on the step (the cells are visited in ascending order, and a
     # cell has one event per step at most); a series has one weight, the fields are fixed.
