@@ -691,15 +691,18 @@ def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w):
     (``lanes_row_sum``, or ``lanes_row_sum_shared`` on ``shared_w``, a compile-time choice),
     then their tanh (the same bits as the instruction sections: each row's chain in the
     same order, from the same +0)."""
-    k = meta[_M_ROWS_AT]
+    # k unsigned: numba then indexes ops without its negative-index wraparound code (a
+    # shift, an and, a compare and a select per load: a third of a row's header)
+    k = np.uint64(meta[_M_ROWS_AT])
     for _ in range(meta[_M_ROWS_COMPUTED]):
-        row, first, count = ops[k], ops[k + 1], ops[k + 2]
+        row, first, count = ops[k], ops[k + np.uint64(1)], ops[k + np.uint64(2)]
+        words = np.int64(k) + 3
         if shared_w is None:
-            lanes_row_sum(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count)
+            lanes_row_sum(Y, yo + row, W, wo + first, X, xo, ops, words, count)
         else:
             edge = first >> _LANE_SHIFT
-            lanes_row_sum_shared(Y, yo + row, shared_w, edge, X, xo, ops, k + 3, count)
-        k += 3 + count
+            lanes_row_sum_shared(Y, yo + row, shared_w, edge, X, xo, ops, words, count)
+        k += np.uint64(3 + count)
     listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]  # the list precedes the rows program
     _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo)
 
@@ -722,9 +725,10 @@ def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
 @njit(**_LEAF_JIT)  # not inlined: two inlined tanh loops in one kernel slowed it by up to 35%
 def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
     """``lanes_iteration``'s tanh of the rows ops[k : k + count] (offsets)."""
+    listed = ops[k : k + count]  # indexed from 0 by the counter: no wraparound code
     for i in range(count):
-        o = yo + ops[k + i]
+        o = yo + listed[i]
         mask = lanes_tanh(Y, o)
-        FY[fo + (ops[k + i] >> _LANE_SHIFT)] = (mask >> 16) & 7
+        FY[fo + (listed[i] >> _LANE_SHIFT)] = (mask >> 16) & 7
         if mask & SUSPECTS:
             _finish_lanes(Y, o, mask & SUSPECTS)
