@@ -640,49 +640,54 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, shared_w=None):
     if not SLOW_SUBNORMALS and meta[_M_ROWS_AT] >= 0:
         _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w)
         return
-    k = 0
+    # k unsigned: numba then indexes ops without its negative-index wraparound code, which
+    # LLVM cannot prove away after the first loops (the perf listing: a constant, a
+    # compare and a select from a stack slot per load)
+    k = np.uint64(0)
+    one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     for _ in range(meta[_M_FMA_FIRST]):  # c = ZERO: the accumulator is +0
-        lanes_fma_first(Y, yo + ops[k], W, wo + ops[k + 1], X, xo + ops[k + 2])
-        k += 4
+        lanes_fma_first(Y, yo + ops[k], W, wo + ops[k + one], X, xo + ops[k + two])
+        k += four
     for _ in range(meta[_M_FMA] - meta[_M_FMA_FIRST]):  # c = d
         d = yo + ops[k]
-        lanes_fma(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, d)
-        k += 4
+        lanes_fma(Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, d)
+        k += four
     zero = yo + meta[_M_ZERO] * LANES
     for _ in range(meta[_M_MULADD_FIRST]):  # c = ZERO
-        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
-        d, a, b = yo + ops[k], wo + ops[k + 1], xo + ops[k + 2]
+        flags = FX[fo + (ops[k + two] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
+        d, a, b = yo + ops[k], wo + ops[k + one], xo + ops[k + two]
         if not SLOW_SUBNORMALS or flags & 6 == 0:
             lanes_muladd_first(Y, d, W, a, X, b)
         else:  # the subnormal-safe forms, reading the +0 of row ZERO
             lanes_muladd_guarded(flags, 6, Y, d, W, a, X, b, Y, zero)
-        k += 4
+        k += four
     for _ in range(meta[_M_MULADD] - meta[_M_MULADD_FIRST]):  # c = d
-        flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]
+        flags = FX[fo + (ops[k + two] >> _LANE_SHIFT)]
         d = yo + ops[k]
-        lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, d)
-        k += 4
+        lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, d)
+        k += four
     for level in range(3):  # the reduction tree, a level at a time
         for _ in range(meta[_M_FUSED_LEVEL + level]):  # a chain's single product + a row
-            flags = FX[fo + (ops[k + 2] >> _LANE_SHIFT)]
-            d, c = yo + ops[k], yo + ops[k + 3]
-            lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, c)
-            k += 4
+            flags = FX[fo + (ops[k + two] >> _LANE_SHIFT)]
+            d, c = yo + ops[k], yo + ops[k + three]
+            lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, c)
+            k += four
         for _ in range(meta[_M_ADD_LEVEL + level]):
-            lanes_add(Y, yo + ops[k], Y, yo + ops[k + 1], Y, yo + ops[k + 2])
-            k += 4
+            lanes_add(Y, yo + ops[k], Y, yo + ops[k + one], Y, yo + ops[k + two])
+            k += four
     for _ in range(meta[_M_TAIL]):  # a few rows; opcode in the high bits of word 3
         d = yo + ops[k]
-        c = ops[k + 3] & 0xFFFFFF
-        op = ops[k + 3] >> 24
+        c = ops[k + three] & 0xFFFFFF
+        op = ops[k + three] >> 24
         if op == OP_FMA:
-            lanes_fma(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2], Y, yo + c)
+            lanes_fma(Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, yo + c)
         elif op == OP_MUL:
-            lanes_mul(Y, d, W, wo + ops[k + 1], X, xo + ops[k + 2])
+            lanes_mul(Y, d, W, wo + ops[k + one], X, xo + ops[k + two])
         else:
-            lanes_add(Y, d, Y, yo + ops[k + 1], Y, yo + ops[k + 2])
-        k += 4
-    _tanh_computed_rows(ops, k, meta, Y, yo, FY, fo)  # the computed rows' list follows the tail
+            lanes_add(Y, d, Y, yo + ops[k + one], Y, yo + ops[k + two])
+        k += four
+    # the computed rows' list follows the tail
+    _tanh_computed_rows(ops, np.int64(k), meta, Y, yo, FY, fo)
 
 
 @njit(**_LEAF_JIT)  # not inlined, like _tanh_listed_rows
