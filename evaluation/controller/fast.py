@@ -245,16 +245,17 @@ def fast_iteration(ops, meta, W, wo, X, xo, Y, yo, H, ho, trace):
     """One thinking iteration of LANES state vectors in the fast form:
     Y[r] = tanh_fast(W @ X)[r] for every computed row r (Y must not be X); with
     ``trace``, also H[k] += Y[post] * X[pre] for every edge k (H's block at ho)."""
-    k = 0
+    k = np.uint64(0)  # unsigned: no negative-index wraparound code (as lanes._rows_iteration)
     for _ in range(meta[3]):
-        row, first, count = ops[k], ops[k + 1], ops[k + 2]
+        row, first, count = ops[k], ops[k + np.uint64(1)], ops[k + np.uint64(2)]
+        words = np.int64(k) + 3
         if trace:
             lanes_row_tanh_trace(
-                Y, yo + row, W, wo + first, X, xo, ops, k + 3, count, H, ho + first
+                Y, yo + row, W, wo + first, X, xo, ops, words, count, H, ho + first
             )
         else:
-            lanes_row_tanh_fast(Y, yo + row, W, wo + first, X, xo, ops, k + 3, count, H, ho)
-        k += 3 + count
+            lanes_row_tanh_fast(Y, yo + row, W, wo + first, X, xo, ops, words, count, H, ho)
+        k += np.uint64(3 + count)
 
 
 def fast_iteration_numpy(prog: FastProgram, w: np.ndarray, x: np.ndarray) -> np.ndarray:
