@@ -605,7 +605,11 @@ def aligned_zeros(n, dtype):
 
 @njit(**_LEAF_JIT)
 def lanes_row_flags(X, xo, n_rows, F, fo):
-    """F[fo + r] = magnitude flags (1 TINY, 2 VERY_TINY, 4 SUBNORMAL) of row r of X, r < n_rows."""
+    """F[fo + r] = magnitude flags (1 TINY, 2 VERY_TINY, 4 SUBNORMAL) of row r of X, r < n_rows;
+    where subnormal products are plain (``SLOW_SUBNORMALS`` False) they are 0 and never
+    read, and F is left as it is."""
+    if not SLOW_SUBNORMALS:
+        return
     for r in range(n_rows):
         F[fo + r] = lanes_flags(X, xo + r * LANES) >> 16
 
@@ -722,7 +726,8 @@ def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
     for r in range(meta[_M_N]):
         o = yo + r * LANES
         mask = lanes_tanh(Y, o)
-        FY[fo + r] = (mask >> 16) & 7
+        if SLOW_SUBNORMALS:  # elsewhere the flags are never read (and always 0)
+            FY[fo + r] = (mask >> 16) & 7
         if mask & SUSPECTS:
             _finish_lanes(Y, o, mask & SUSPECTS)
 
@@ -734,6 +739,7 @@ def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
     for i in range(count):
         o = yo + listed[i]
         mask = lanes_tanh(Y, o)
-        FY[fo + (listed[i] >> _LANE_SHIFT)] = (mask >> 16) & 7
+        if SLOW_SUBNORMALS:
+            FY[fo + (listed[i] >> _LANE_SHIFT)] = (mask >> 16) & 7
         if mask & SUSPECTS:
             _finish_lanes(Y, o, mask & SUSPECTS)
