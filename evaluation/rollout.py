@@ -274,7 +274,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
     products in one ``lanes_muladd4``, h = (((h + S[t][post] S[t-1][pre]) + S[t+1][post]
     S[t][pre]) + ...), the scalar kernel's roundings in its order, with one load and one
     store of h instead of four (the trace loop is bound by its loads and stores). The flags
-    are written, never read (SLOW_SUBNORMALS is False). The final states are then copied
+    are neither written nor read (SLOW_SUBNORMALS is False). The final states are then copied
     where ``_think_block`` leaves them if they are not there."""
     n, n_edges, xb = meta[0], meta[1], meta[2] * LANES
     # the ring of buffers S[t-1], S[t], ...: arrays, offsets, and which (0 X, 1 Y, 2.. Z)
