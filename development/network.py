@@ -75,24 +75,18 @@ class Network:
         columns = (source[order].tolist(), target[order].tolist(), self.weight[order].tolist())
         return list(map(list, zip(*columns, strict=True)))
 
-    def to_record(self, edges: bool = True) -> dict[str, Any]:
-        """The JSON record of ``morphoplast develop`` (the golden data's network fields);
-        without ``edges``, all but the edge list."""
-        return (
-            {
-                "n_neurons": self.n_neurons,
-                "n_edges": self.n_edges,
-                "neuron_ids": self.neuron_ids.tolist(),
-            }
-            | ({"edges": self.edges()} if edges else {})
-            | {
-                "diameter": self.diameter,
-                "thinking_steps": self.thinking_steps,
-                "input_ids": self.input_ids,
-                "output_ids": self.output_ids,
-            }
-            | ({} if self.dominant is None else {"dominant": self.dominant.tolist()})
-        )
+    def to_record(self) -> dict[str, Any]:
+        """The JSON record of ``morphoplast develop`` (the golden data's network fields)."""
+        return {
+            "n_neurons": self.n_neurons,
+            "n_edges": self.n_edges,
+            "neuron_ids": self.neuron_ids.tolist(),
+            "edges": self.edges(),
+            "diameter": self.diameter,
+            "thinking_steps": self.thinking_steps,
+            "input_ids": self.input_ids,
+            "output_ids": self.output_ids,
+        } | ({} if self.dominant is None else {"dominant": self.dominant.tolist()})
 
     def to_json(self) -> str:
         """``json.dumps(self.to_record())``, the same text, about 2x faster: kernels write
@@ -100,8 +94,8 @@ class Network:
         network has some 2.5 edges per weight; a float's text is most of the time),
         instead of building and encoding lists of Python numbers."""
         ids = self.neuron_ids
-        source, target, weight = ids[self.pre], ids[self.post], self.weight
-        weight = np.asarray(weight, dtype=np.float64)
+        source, target = ids[self.pre], ids[self.post]
+        weight = np.asarray(self.weight, dtype=np.float64)
         if not _pairs_ascending(source, target):  # developed networks are
             order = np.lexsort((weight, target, source))
             source, target, weight = source[order], target[order], weight[order]
@@ -111,7 +105,7 @@ class Network:
         if np.isfinite(values).all():  # json's text of a finite float is its repr
             texts = ",".join(map(float.__repr__, values.tolist()))
         else:  # NaN, Infinity
-            texts = ",".join(map(_ENCODE, values.tolist()))
+            texts = ",".join(map(json.dumps, values.tolist()))
         blob = np.frombuffer(texts.encode("ascii"), dtype=np.uint8)
         fields = {
             "n_neurons": str(self.n_neurons),
@@ -150,10 +144,6 @@ class Network:
                 f"got {dominant!r:.80}"
             )
         return replace(self, dominant=values)
-
-
-# json.dumps's own output (the encoder need not track containers to detect cycles)
-_ENCODE = json.JSONEncoder(check_circular=False).encode
 
 
 @njit(cache=True)
