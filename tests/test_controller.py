@@ -822,6 +822,37 @@ def test_rows_only_program_is_the_general_ones_rows(monkeypatch):
             assert np.array_equal(short.edges, full.edges)
 
 
+@njit(cache=True)
+def _decoded(ops, n_words):
+    out = np.empty((n_words, 4), np.int64)
+    code = ops[: 2 * n_words].view(np.uint64)
+    for i in range(n_words):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = lanes_module._op_offsets(code[i])
+    return out
+
+
+def test_instruction_words_hold_their_rows_up_to_the_limits():
+    """``_pack_ops`` / ``_op_offsets``: every field back as its offset (rows x LANES), the
+    largest rows included, the rest of the program after the words; a row beyond a field's
+    width is an error, not a wrapped offset."""
+    rng = np.random.default_rng(7)
+    rows_max, a_max = 2**13 - 1, 2**25 - 1
+    ops = np.c_[
+        rng.integers(0, rows_max + 1, 50), rng.integers(0, a_max + 1, 50),
+        rng.integers(0, rows_max + 1, 50), rng.integers(0, rows_max + 1, 50),
+    ]  # fmt: skip
+    ops[0] = rows_max, a_max, rows_max, rows_max
+    ops[1] = 0
+    words = lanes_module._pack_ops(ops)
+    program = np.concatenate([words, [5, 7]]).astype(np.int32)
+    assert np.array_equal(_decoded(program, len(ops)), ops * LANES)
+    for column in range(4):
+        bad = ops.copy()
+        bad[3, column] = (a_max if column == 1 else rows_max) + 1
+        with pytest.raises(ValueError, match="too large"):
+            lanes_module._pack_ops(bad)
+
+
 def test_lane_program_prunes_the_reduction_tree():
     # row 0 uses one lane (no add), row 1 all eight (7 adds), row 2 none (set to +0),
     # row 3 two lanes of one product each (their add fused with one of the products)

@@ -52,8 +52,10 @@ errors = lazy_module("numba.core.errors")
 # state), followed by one row per extra sgemv_t lane, a zero row ZERO (never
 # written) and a scratch row TMP. Each per-lane accumulator chain of the
 # one-vector kernel is kept in its order; the first operation of a chain reads
-# ZERO instead of a zeroed accumulator (the same +0). Instructions, int32
-# words, row operands premultiplied by LANES (they are offsets):
+# ZERO instead of a zeroed accumulator (the same +0). Instructions, each one
+# uint64 word of four row numbers (``_pack_ops``: one load instead of three or four
+# int32 offsets, which made a loop of FMAs 25% faster in isolation, a CartPole thinking
+# iteration 4-7%: the loops are bound by their loads):
 #
 #   FMA     d, a, b, c   Y[d] = fma(W[a], X[b], Y[c])         (vfmadd rows)
 #   MULADD  d, a, b, c   Y[d] = Y[c] + W[a] * X[b]            (mulps+addps, CSR)
@@ -75,6 +77,12 @@ errors = lazy_module("numba.core.errors")
 # consecutive instructions do not wait on each other.
 
 OP_FMA, OP_MULADD, OP_ADD, OP_MUL = range(4)
+# An instruction's word: d in bits 0-12, b 13-25, c 26-38 (rows of Y or X), a 39-63 (a
+# row of W, or of Y in an ADD)
+_ROW_BITS, _A_SHIFT = 13, 39
+_ROW_MASK = np.uint64((1 << _ROW_BITS) - 1)
+_B_SHIFT, _C_SHIFT = np.uint64(_ROW_BITS), np.uint64(2 * _ROW_BITS)
+_TO_OFFSET = np.uint64(_LANE_SHIFT)  # row -> offset: row << _TO_OFFSET
 # meta: N, E, rows of Y, ZERO row, TMP row, then the instruction counts of
 # the sections (edge FMAs, edge MULADDs, ADDs, tail), then how many of the
 # edge FMAs and of the edge MULADDs are first operations of their chains, the
@@ -97,9 +105,10 @@ class LaneProgram(NamedTuple):
         edge FMAs and MULADDs that start a chain (listed first in their sections),
         of FUSED instructions, of FUSED and of ADD instructions per tree level,
         of the rows computed, and where the rows program starts (-1: none).
-    ops: int32[4 * total + computed rows + ...]: the instructions, section after
-        section (tail instructions carry their opcode in the last word's high bits,
-        see ``lanes_iteration``), then the computed rows, ascending, as offsets;
+    ops: int32[2 * instructions + 4 * tail + computed rows + ...]: the instructions,
+        section after section, each one uint64 word (``_pack_ops``) as two int32
+        words; the tail's, four words each (offsets; the opcode in the last word's
+        high bits, see ``lanes_iteration``); then the computed rows, ascending, as offsets;
         then, for a sequential plan on a CPU where subnormal products are fast, the
         rows program (``_rows_program``), which ``lanes_iteration`` runs instead.
     edges: int32[2 * E]: (post, pre) of plan edge k, premultiplied by LANES
@@ -237,20 +246,41 @@ def prepare_lanes(plan: MatvecPlan, rows: np.ndarray | None = None) -> LaneProgr
     tail[:, 3] |= opcodes << 24
 
     levels = zip(fused_by_level, adds_by_level, strict=True)
-    reduction = [m * LANES for level in levels for m in level]  # each level's fused, adds
-    ops = np.concatenate([sections[0] * LANES, sections[1] * LANES, *reduction, tail])
-    if ops.size and (ops.max() >= 2**31 or (ops[:, 3] & 0xFFFFFF).max() >= 2**24):
+    reduction = [m for level in levels for m in level]  # each level's fused, adds
+    if tail.size and (tail.max() >= 2**31 or (tail[:, 3] & 0xFFFFFF).max() >= 2**24):
         raise ValueError("network too large for the lockstep program's int32 offsets")
     n_fused, n_adds = [len(m) for m in fused_by_level], [len(m) for m in adds_by_level]
     counts = [len(sections[0]), len(sections[1]), sum(n_adds), len(tail), *firsts, sum(n_fused)]
     counts += [*n_fused, *n_adds, int(np.count_nonzero(computed))]
-    ops = np.concatenate([ops.ravel(), np.flatnonzero(computed) * LANES]).astype(np.int32)
+    packed = _pack_ops(np.concatenate([sections[0], sections[1], *reduction]))
+    ops = np.concatenate([packed, tail.ravel(), np.flatnonzero(computed) * LANES])
+    ops = ops.astype(np.int32)
     rows_at = -1
     if mode == MODE_SEQUENTIAL and not SLOW_SUBNORMALS:
         rows_at = ops.size
         ops = np.concatenate([ops, _rows_program(row, pre, computed)])
     meta = np.array([n, e, n_rows, zero, tmp, *counts, rows_at], dtype=np.int64)
     return LaneProgram(meta, ops, edges)
+
+
+def _pack_ops(ops: np.ndarray) -> np.ndarray:
+    """Instructions (rows d, a, b, c, one per row of ``ops``) as their uint64 words (see
+    ``_ROW_BITS``), each as two int32 words (low, high) of the program."""
+    ops = np.asarray(ops, np.int64).reshape(-1, 4)
+    if ops.size and (ops[:, [0, 2, 3]].max() >> _ROW_BITS or ops[:, 1].max() >> 64 - _A_SHIFT):
+        raise ValueError("network too large for the lockstep program's instruction words")
+    words = ops[:, 0] | ops[:, 2] << _ROW_BITS | ops[:, 3] << 2 * _ROW_BITS | ops[:, 1] << _A_SHIFT
+    return words.view(np.int32).astype(np.int64)
+
+
+@njit(inline="always", **_JIT)
+def _op_offsets(word):
+    """(d, a, b, c) of an instruction word, as offsets (rows x LANES)."""
+    d = (word & _ROW_MASK) << _TO_OFFSET
+    b = ((word >> _B_SHIFT) & _ROW_MASK) << _TO_OFFSET
+    c = ((word >> _C_SHIFT) & _ROW_MASK) << _TO_OFFSET
+    a = (word >> np.uint64(_A_SHIFT)) << _TO_OFFSET
+    return np.int64(d), np.int64(a), np.int64(b), np.int64(c)
 
 
 def _rows_only_program(n, e, row, pre, computed, edges) -> LaneProgram:
@@ -644,41 +674,47 @@ def lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo, shared_w=None):
     if not SLOW_SUBNORMALS and meta[_M_ROWS_AT] >= 0:
         _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w)
         return
-    # k unsigned: numba then indexes ops without its negative-index wraparound code, which
-    # LLVM cannot prove away after the first loops (the perf listing: a constant, a
-    # compare and a select from a stack slot per load)
-    k = np.uint64(0)
-    one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
+    n_words = meta[_M_FMA] + meta[_M_MULADD] + meta[_M_FUSED] + meta[_M_ADD]
+    code = ops[: 2 * n_words].view(np.uint64)  # the instruction words
+    # i unsigned: numba then indexes the words without its negative-index wraparound code,
+    # which LLVM cannot prove away after the first loops (a constant, a compare and a
+    # select from a stack slot per load)
+    i, one = np.uint64(0), np.uint64(1)
     for _ in range(meta[_M_FMA_FIRST]):  # c = ZERO: the accumulator is +0
-        lanes_fma_first(Y, yo + ops[k], W, wo + ops[k + one], X, xo + ops[k + two])
-        k += four
+        d, a, b, _c = _op_offsets(code[i])
+        lanes_fma_first(Y, yo + d, W, wo + a, X, xo + b)
+        i += one
     for _ in range(meta[_M_FMA] - meta[_M_FMA_FIRST]):  # c = d
-        d = yo + ops[k]
-        lanes_fma(Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, d)
-        k += four
+        d, a, b, _c = _op_offsets(code[i])
+        lanes_fma(Y, yo + d, W, wo + a, X, xo + b, Y, yo + d)
+        i += one
     zero = yo + meta[_M_ZERO] * LANES
     for _ in range(meta[_M_MULADD_FIRST]):  # c = ZERO
-        flags = FX[fo + (ops[k + two] >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
-        d, a, b = yo + ops[k], wo + ops[k + one], xo + ops[k + two]
+        d, a, b, _c = _op_offsets(code[i])
+        flags = FX[fo + (b >> _LANE_SHIFT)]  # w * x subnormal only for tiny x
         if not SLOW_SUBNORMALS or flags & 6 == 0:
-            lanes_muladd_first(Y, d, W, a, X, b)
+            lanes_muladd_first(Y, yo + d, W, wo + a, X, xo + b)
         else:  # the subnormal-safe forms, reading the +0 of row ZERO
-            lanes_muladd_guarded(flags, 6, Y, d, W, a, X, b, Y, zero)
-        k += four
+            lanes_muladd_guarded(flags, 6, Y, yo + d, W, wo + a, X, xo + b, Y, zero)
+        i += one
     for _ in range(meta[_M_MULADD] - meta[_M_MULADD_FIRST]):  # c = d
-        flags = FX[fo + (ops[k + two] >> _LANE_SHIFT)]
-        d = yo + ops[k]
-        lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, d)
-        k += four
+        d, a, b, _c = _op_offsets(code[i])
+        flags = FX[fo + (b >> _LANE_SHIFT)]
+        lanes_muladd_guarded(flags, 6, Y, yo + d, W, wo + a, X, xo + b, Y, yo + d)
+        i += one
     for level in range(3):  # the reduction tree, a level at a time
         for _ in range(meta[_M_FUSED_LEVEL + level]):  # a chain's single product + a row
-            flags = FX[fo + (ops[k + two] >> _LANE_SHIFT)]
-            d, c = yo + ops[k], yo + ops[k + three]
-            lanes_muladd_guarded(flags, 6, Y, d, W, wo + ops[k + one], X, xo + ops[k + two], Y, c)
-            k += four
+            d, a, b, c = _op_offsets(code[i])
+            flags = FX[fo + (b >> _LANE_SHIFT)]
+            lanes_muladd_guarded(flags, 6, Y, yo + d, W, wo + a, X, xo + b, Y, yo + c)
+            i += one
         for _ in range(meta[_M_ADD_LEVEL + level]):
-            lanes_add(Y, yo + ops[k], Y, yo + ops[k + one], Y, yo + ops[k + two])
-            k += four
+            d, a, b, _c = _op_offsets(code[i])
+            lanes_add(Y, yo + d, Y, yo + a, Y, yo + b)
+            i += one
+    # the tail's instructions follow, four int32 words each
+    k = np.uint64(2 * n_words)
+    two, three, four = np.uint64(2), np.uint64(3), np.uint64(4)
     for _ in range(meta[_M_TAIL]):  # a few rows; opcode in the high bits of word 3
         d = yo + ops[k]
         c = ops[k + three] & 0xFFFFFF
