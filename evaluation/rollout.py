@@ -89,6 +89,7 @@ N_STATS = 6
 _NEG_ZERO = F32(-0.0)
 _NEG_ZERO_BITS = np.int32(-0x80000000)
 _ALL_ON = np.int32(-1)  # commit_update's mask where every lane updates
+_LOW_WORD, _HIGH_WORD = np.uint64(0xFFFFFFFF), np.uint64(32)
 # _run_batch's use of the phase-1 snapshot: none, record it, record it and stop, resume
 _NONE, _RECORD, _RECORD_ONLY, _RESUME = range(4)
 
@@ -266,6 +267,12 @@ def _think_block(
         FX, FY = FY, FX
 
 
+@njit(inline="always", **_JIT)
+def _edge_rows(pair):
+    """(post, pre) offsets of an edge from its two int32 words read as one uint64."""
+    return np.int64(pair & _LOW_WORD), np.int64(pair >> _HIGH_WORD)
+
+
 @njit(inline="always", **_LEAF_JIT)
 def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T):
     """``_think_block``'s traced iterations four (then two, then one) at a time, where
@@ -277,6 +284,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
     are neither written nor read (SLOW_SUBNORMALS is False). The final states are then copied
     where ``_think_block`` leaves them if they are not there."""
     n, n_edges, xb = meta[0], meta[1], meta[2] * LANES
+    pairs = edges[: 2 * n_edges].view(np.uint64)  # (post, pre): one load per edge, not two
     # the ring of buffers S[t-1], S[t], ...: arrays, offsets, and which (0 X, 1 Y, 2.. Z)
     A0, A1, A2, A3, A4 = X, Y, Z, Z, Z
     o0, o1, o2, o3, o4 = xo, xo, 0, xb, 2 * xb
@@ -288,7 +296,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         lanes_iteration(ops, meta, W, wo, A3, o3, A4, o4, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
-            post, pre = edges[2 * k], edges[2 * k + 1]
+            post, pre = _edge_rows(pairs[k])
             lanes_muladd4(
                 H, o, H, o, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1, o1 + pre,
                 A3, o3 + post, A2, o2 + pre, A4, o4 + post, A3, o3 + pre
@@ -301,7 +309,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         lanes_iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
-            post, pre = edges[2 * k], edges[2 * k + 1]
+            post, pre = _edge_rows(pairs[k])
             lanes_muladd2(H, o, H, o, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1, o1 + pre)
         A0, A1, A2 = A2, A0, A1
         o0, o1, o2 = o2, o0, o1
@@ -310,7 +318,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
-            post, pre = edges[2 * k], edges[2 * k + 1]
+            post, pre = _edge_rows(pairs[k])
             lanes_muladd(H, o, A1, o1 + post, A0, o0 + pre, H, o)
         A0, o0, i0 = A1, o1, i1
     # where _think_block leaves the final states: X (T even) or Y (T odd)
