@@ -53,7 +53,7 @@ from .controller import (
     aligned_zeros,
     fast_iteration,
     fma_f32,
-    lanes_column_sums,
+    lanes_column_sums_add,
     lanes_iteration,
     lanes_muladd,
     lanes_muladd2,
@@ -90,6 +90,7 @@ _NEG_ZERO = F32(-0.0)
 _NEG_ZERO_BITS = np.int32(-0x80000000)
 _ALL_ON = np.int32(-1)  # commit_update's mask where every lane updates
 _LOW_WORD, _HIGH_WORD = np.uint64(0xFFFFFFFF), np.uint64(32)
+_SUM_CHUNK = 32  # edges updated before their |delta| is summed (_update_block)
 # _run_batch's use of the phase-1 snapshot: none, record it, record it and stop, resume
 _NONE, _RECORD, _RECORD_ONLY, _RESUME = range(4)
 
@@ -398,19 +399,32 @@ def _update_block(
         all_on = all_on and l_upd[j] != 0
     # Two loops, so that the common case (every lane updates) commits with a constant
     # mask, whose selects LLVM folds away: with the lanes' mask it makes them a masked
-    # store, microcoded and slow on AMD cores.
-    if all_on:
-        for k in range(n_edges):
-            for j in range(lanes):
-                _update_lane(rule, p_block, h_block, w_block, absd, k * LANES + j, w0[k],
-                             l_eta[j], l_lam[j], decay32[j], eta32[j], _ALL_ON)  # fmt: skip
-    else:
-        for k in range(n_edges):
-            for j in range(lanes):
-                on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
-                _update_lane(rule, p_block, h_block, w_block, absd, k * LANES + j, w0[k],
-                             l_eta[j], l_lam[j], decay32[j], eta32[j], on)  # fmt: skip
-    lanes_column_sums(change, absd, 0, n_edges)
+    # store, microcoded and slow on AMD cores. The |delta| sums run a chunk of edges at a
+    # time, right after the chunk's update: the out-of-order core overlaps their chain of
+    # dependent adds with the next chunk's update, and absd stays in the L1 cache.
+    change[:] = 0.0
+    for chunk in range((n_edges + _SUM_CHUNK - 1) // _SUM_CHUNK):
+        k0 = chunk * _SUM_CHUNK
+        size = min(_SUM_CHUNK, n_edges - k0)
+        # the chunk's views, indexed from 0 by the loop counters (see above)
+        p_chunk = p_block[k0 * LANES : (k0 + size) * LANES]
+        h_chunk = h_block[k0 * LANES : (k0 + size) * LANES]
+        w_chunk = w_block[k0 * LANES : (k0 + size) * LANES]
+        w0_chunk = w0[k0 : k0 + size]
+        if all_on:
+            for k in range(size):
+                for j in range(lanes):
+                    _update_lane(rule, p_chunk, h_chunk, w_chunk, absd, k * LANES + j,
+                                 w0_chunk[k], l_eta[j], l_lam[j], decay32[j], eta32[j],
+                                 _ALL_ON)  # fmt: skip
+        else:
+            for k in range(size):
+                for j in range(lanes):
+                    on = -np.int32(l_upd[j] != 0)  # all ones where the rule is on, else 0
+                    _update_lane(rule, p_chunk, h_chunk, w_chunk, absd, k * LANES + j,
+                                 w0_chunk[k], l_eta[j], l_lam[j], decay32[j], eta32[j],
+                                 on)  # fmt: skip
+        lanes_column_sums_add(change, absd, 0, size)
 
 
 @njit(**_JIT)
@@ -513,7 +527,7 @@ def _run_batch(
     ETA = aligned_zeros(slots, np.float64)  # per slot: the episode's eta, lambda and
     LAM = aligned_zeros(slots, np.float64)  # "updates now" flag
     UPD = aligned_zeros(slots, np.uint8)
-    absd = aligned_zeros(EB, F32)
+    absd = aligned_zeros(_SUM_CHUNK * LANES, F32)  # |delta| of a chunk of edges
     factors = aligned_zeros(2 * LANES, F32)
     change = np.zeros(LANES)
 

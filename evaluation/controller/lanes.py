@@ -599,28 +599,49 @@ lanes_add = _lanes_op2("lanes_add", "d = a + b per lane", lambda b, x, y: b.fadd
 lanes_mul = _lanes_op2("lanes_mul", "d = round(a * b) per lane", _emit_mul)
 
 
-@intrinsic
-def lanes_column_sums(typingctx, out, src, offset, n_rows):
+def _column_sums_intrinsic(name: str, doc: str, accumulate: bool):
+    """``lanes_column_sums``, or with ``accumulate`` ``lanes_column_sums_add``: they differ
+    only in where the sums start."""
+
+    def column_sums(typingctx, out, src, offset, n_rows):
+        if not (isinstance(out, types.Array) and out.ndim == 1 and out.dtype == types.float64):
+            raise errors.TypingError(f"{name}: out must be a 1-D float64 array, got {out}")
+        _check_lane_arrays(src)
+        sig = types.void(out, src, types.intp, types.intp)
+
+        def codegen(context, builder, signature, args):
+            b, vd = builder, ir.VectorType(ir.DoubleType(), LANES)
+            dst = context.make_array(signature.args[0])(context, b, value=args[0]).data
+            dst = b.bitcast(dst, vd.as_pointer())
+            start = b.load(dst, align=8) if accumulate else ir.Constant(vd, [0.0] * LANES)
+            total = cgutils.alloca_once_value(b, start)
+            data = context.make_array(signature.args[1])(context, b, value=args[1]).data
+            with cgutils.for_range(b, args[3]) as loop:
+                at = b.add(args[2], b.mul(loop.index, ir.Constant(ir.IntType(64), LANES)))
+                row = b.load(b.bitcast(b.gep(data, [at]), _VF.as_pointer()), align=4)
+                b.store(b.fadd(b.load(total), b.fpext(row, vd)), total)
+            b.store(b.load(total), dst, align=8)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    column_sums.__name__ = column_sums.__qualname__ = name
+    column_sums.__doc__ = doc
+    return intrinsic(column_sums)
+
+
+lanes_column_sums = _column_sums_intrinsic(
+    "lanes_column_sums",
     """out[0:LANES] = sum over k < n_rows of float64(src[offset + k * LANES + lane]),
-    accumulated in ascending k from 0.0 in registers (float64 out, float32 src)."""
-    if not (isinstance(out, types.Array) and out.ndim == 1 and out.dtype == types.float64):
-        raise errors.TypingError(f"lanes_column_sums: out must be a 1-D float64 array, got {out}")
-    _check_lane_arrays(src)
-    sig = types.void(out, src, types.intp, types.intp)
-
-    def codegen(context, builder, signature, args):
-        vd = ir.VectorType(ir.DoubleType(), LANES)
-        total = cgutils.alloca_once_value(builder, ir.Constant(vd, [0.0] * LANES))
-        data = context.make_array(signature.args[1])(context, builder, value=args[1]).data
-        with cgutils.for_range(builder, args[3]) as loop:
-            at = builder.add(args[2], builder.mul(loop.index, ir.Constant(ir.IntType(64), LANES)))
-            row = builder.load(builder.bitcast(builder.gep(data, [at]), _VF.as_pointer()), align=4)
-            builder.store(builder.fadd(builder.load(total), builder.fpext(row, vd)), total)
-        dst = context.make_array(signature.args[0])(context, builder, value=args[0]).data
-        builder.store(builder.load(total), builder.bitcast(dst, vd.as_pointer()), align=8)
-        return context.get_dummy_value()
-
-    return sig, codegen
+    accumulated in ascending k from 0.0 in registers (float64 out, float32 src).""",
+    accumulate=False,
+)
+lanes_column_sums_add = _column_sums_intrinsic(
+    "lanes_column_sums_add",
+    """``lanes_column_sums`` from out's values instead of 0.0: out = ((out + row 0) + row 1)
+    + ..., so that rows summed a chunk at a time give the bits of one sum over them all.""",
+    accumulate=True,
+)
 
 
 @njit(**_JIT)
