@@ -350,6 +350,13 @@ def _switch_on_count(b, n, straight, looped):
     b.position_at_end(done)
 
 
+def _named_intrinsic(typer, name: str, doc: str):
+    """``intrinsic(typer)`` under ``name`` with ``doc`` (for the intrinsics a factory makes)."""
+    typer.__name__ = typer.__qualname__ = name
+    typer.__doc__ = doc
+    return intrinsic(typer)
+
+
 def _row_sum_intrinsic(name: str, doc: str, shared: bool):
     """``lanes_row_sum``, or with ``shared`` ``lanes_row_sum_shared``: their codegen differs
     only in how an edge's weight is loaded."""
@@ -403,9 +410,7 @@ def _row_sum_intrinsic(name: str, doc: str, shared: bool):
 
         return sig, codegen
 
-    row_sum.__name__ = row_sum.__qualname__ = name
-    row_sum.__doc__ = doc
-    return intrinsic(row_sum)
+    return _named_intrinsic(row_sum, name, doc)
 
 
 lanes_row_sum = _row_sum_intrinsic(
@@ -625,9 +630,7 @@ def _column_sums_intrinsic(name: str, doc: str, accumulate: bool):
 
         return sig, codegen
 
-    column_sums.__name__ = column_sums.__qualname__ = name
-    column_sums.__doc__ = doc
-    return intrinsic(column_sums)
+    return _named_intrinsic(column_sums, name, doc)
 
 
 lanes_column_sums = _column_sums_intrinsic(
