@@ -446,25 +446,21 @@ def _lanes_codegen(emit, n_operands):
 
 
 def _lanes_op3(name, doc, emit):
-    @intrinsic
     def op(typingctx, d, do, a, ao, b, bo, c, co):
         _check_lane_arrays(d, a, b, c)
         i = types.intp
         return types.void(d, i, a, i, b, i, c, i), _lanes_codegen(emit, 3)
 
-    op.__name__, op.__doc__ = name, doc
-    return op
+    return _named_intrinsic(op, name, doc)
 
 
 def _lanes_op2(name, doc, emit):
-    @intrinsic
     def op(typingctx, d, do, a, ao, b, bo):
         _check_lane_arrays(d, a, b)
         i = types.intp
         return types.void(d, i, a, i, b, i), _lanes_codegen(emit, 2)
 
-    op.__name__, op.__doc__ = name, doc
-    return op
+    return _named_intrinsic(op, name, doc)
 
 
 # Subnormal numbers. The controller's states are often tiny (neurons far from the
