@@ -270,7 +270,8 @@ def _think_block(
 
 @njit(inline="always", **_JIT)
 def _edge_rows(pair):
-    """(post, pre) offsets of an edge from its two int32 words read as one uint64."""
+    """(post, pre) offsets of an edge from its two int32 words read as one uint64 (post
+    the low word: little-endian, as every CPU numba builds these kernels for here)."""
     return np.int64(pair & _LOW_WORD), np.int64(pair >> _HIGH_WORD)
 
 
