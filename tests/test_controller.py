@@ -817,9 +817,51 @@ def test_rows_only_program_is_the_general_ones_rows(monkeypatch):
             listed = short.ops[short.meta[rows_at] - computed : short.meta[rows_at]]
             assert np.array_equal(listed, full.ops[full.ops.size - computed :])
             keep = np.ones(n, bool) if rows is None else rows
-            words = lanes_module._rows_program(p.post.astype(np.int64), p.pre, keep)
+            words = lanes_module._row_groups_program(p.post.astype(np.int64), p.pre, keep)
             assert np.array_equal(short.ops[short.meta[rows_at] :], words)
             assert np.array_equal(short.edges, full.edges)
+
+
+def _rows_of_program(words):
+    """(row, first, pres) per row of a ``_rows_program``."""
+    out, k = [], 0
+    while k < words.size:
+        count = int(words[k + 2])
+        out.append((int(words[k]), int(words[k + 1]), tuple(words[k + 3 : k + 3 + count])))
+        k += 3 + count
+    return out
+
+
+def _rows_of_groups(words):
+    """(row, first, pres) per row of a ``_row_groups_program``, and the groups' counts."""
+    out, counts, k = [], [], 1
+    for _ in range(int(words[0])):
+        count, n_rows = int(words[k]), int(words[k + 1])
+        counts.append(count)
+        k += 2
+        for _ in range(n_rows):
+            out.append((int(words[k]), int(words[k + 1]), tuple(words[k + 2 : k + 2 + count])))
+            k += 2 + count
+    assert k == words.size
+    return out, counts
+
+
+def test_row_groups_hold_the_rows_program_by_count():
+    """``_row_groups_program``: the rows of ``_rows_program`` in its order, each with its
+    first edge and its pre list, grouped by edge count (one group per count, ascending;
+    rows of 0 edges and rows beyond ``_UNROLLED`` edges included)."""
+    rng = np.random.default_rng(31)
+    for n, e in [(256, 300), (400, 1100), (300, 4000), (333, 1), (300, 0)]:
+        keys = rng.choice(n * n, size=e, replace=False)
+        post, pre = np.sort(keys // n), keys % n
+        order = np.lexsort((pre, post))
+        post, pre = post[order], pre[order]
+        for computed in (np.ones(n, bool), rng.random(n) < 0.5):
+            rows = _rows_of_program(lanes_module._rows_program(post, pre, computed))
+            grouped, counts = _rows_of_groups(lanes_module._row_groups_program(post, pre, computed))
+            assert grouped == rows
+            assert counts == sorted(set(counts))
+            assert sum(len(r[2]) for r in rows) == np.count_nonzero(computed[post])
 
 
 @njit(cache=True)
