@@ -250,12 +250,12 @@ def _think_block(
     """
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)  # the inputs were just written
-    if trace:
-        H[ho : ho + n_edges * LANES] = 0.0
-    if trace and not SLOW_SUBNORMALS:
+    if trace and not SLOW_SUBNORMALS and thinking_steps > 0:  # it starts the trace at +0
         _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
                              thinking_steps)  # fmt: skip
         return
+    if trace:
+        H[ho : ho + n_edges * LANES] = 0.0
     for _ in range(thinking_steps):
         lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo, shared_w)
         if trace:  # H[k] += y[post] * x[pre], as the scalar kernel
@@ -282,15 +282,19 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
     S[t+3]: X, Y and Z's three blocks) each edge's trace takes the four iterations'
     products in one ``lanes_muladd4``, h = (((h + S[t][post] S[t-1][pre]) + S[t+1][post]
     S[t][pre]) + ...), the scalar kernel's roundings in its order, with one load and one
-    store of h instead of four (the trace loop is bound by its loads and stores). The flags
-    are neither written nor read (SLOW_SUBNORMALS is False). The final states are then copied
-    where ``_think_block`` leaves them if they are not there."""
+    store of h instead of four (the trace loop is bound by its loads and stores). The first
+    pass adds to the +0 of Z's ZERO row instead of h (T > 0), so h needs no zeroing before.
+    The flags are neither written nor read (SLOW_SUBNORMALS is False). The final states are
+    then copied where ``_think_block`` leaves them if they are not there."""
     n, n_edges, xb = meta[0], meta[1], meta[2] * LANES
     pairs = edges[: 2 * n_edges].view(np.uint64)  # (post, pre): one load per edge, not two
     # the ring of buffers S[t-1], S[t], ...: arrays, offsets, and which (0 X, 1 Y, 2.. Z)
     A0, A1, A2, A3, A4 = X, Y, Z, Z, Z
     o0, o1, o2, o3, o4 = xo, xo, 0, xb, 2 * xb
     i0, i1, i2, i3, i4 = 0, 1, 2, 3, 4
+    # what each edge's trace sum adds to: +0 (Z's ZERO row, every edge) in the first pass,
+    # then its h (C, c0 + k * c_step)
+    C, c0, c_step = Z, meta[3] * LANES, 0
     for _ in range(T // 4):
         lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
         lanes_iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
@@ -300,9 +304,10 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
             lanes_muladd4(
-                H, o, H, o, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1, o1 + pre,
-                A3, o3 + post, A2, o2 + pre, A4, o4 + post, A3, o3 + pre
+                H, o, C, c0 + k * c_step, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1,
+                o1 + pre, A3, o3 + post, A2, o2 + pre, A4, o4 + post, A3, o3 + pre
             )  # fmt: skip
+        C, c0, c_step = H, ho, LANES
         A0, A1, A2, A3, A4 = A4, A0, A1, A2, A3
         o0, o1, o2, o3, o4 = o4, o0, o1, o2, o3
         i0, i1, i2, i3, i4 = i4, i0, i1, i2, i3
@@ -312,7 +317,9 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
-            lanes_muladd2(H, o, H, o, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1, o1 + pre)
+            lanes_muladd2(H, o, C, c0 + k * c_step, A1, o1 + post, A0, o0 + pre, A2, o2 + post,
+                          A1, o1 + pre)  # fmt: skip
+        C, c0, c_step = H, ho, LANES
         A0, A1, A2 = A2, A0, A1
         o0, o1, o2 = o2, o0, o1
         i0, i1, i2 = i2, i0, i1
@@ -321,7 +328,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
-            lanes_muladd(H, o, A1, o1 + post, A0, o0 + pre, H, o)
+            lanes_muladd(H, o, A1, o1 + post, A0, o0 + pre, C, c0 + k * c_step)
         A0, o0, i0 = A1, o1, i1
     # where _think_block leaves the final states: X (T even) or Y (T odd)
     if i0 != T % 2:
