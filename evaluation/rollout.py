@@ -54,6 +54,7 @@ from .controller import (
     fast_iteration,
     fma_f32,
     lanes_column_sums_add,
+    lanes_hebbian_update,
     lanes_iteration,
     lanes_muladd,
     lanes_muladd2,
@@ -419,7 +420,9 @@ def _update_block(
         h_chunk = h_block[k0 * LANES : (k0 + size) * LANES]
         w_chunk = w_block[k0 * LANES : (k0 + size) * LANES]
         w0_chunk = w0[k0 : k0 + size]
-        if all_on:
+        if all_on and rule is None:  # the common case: one vector loop, factors in registers
+            lanes_hebbian_update(p_chunk, h_chunk, w_chunk, absd, size, decay32, eta32)
+        elif all_on:
             for k in range(size):
                 for j in range(lanes):
                     _update_lane(rule, p_chunk, h_chunk, w_chunk, absd, k * LANES + j,

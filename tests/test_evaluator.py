@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 from golden import load_golden
+from morphoplast._jit import njit
 from morphoplast.development import Genome, grow_network
 from morphoplast.development.network import Network
-from morphoplast.evaluation.controller import rows_reaching
+from morphoplast.evaluation.controller import LANES, lanes_hebbian_update, rows_reaching
 from morphoplast.evaluation.evaluator import Episodes, Points, evaluate, task_fitness
 from morphoplast.evo.fitness import FitnessTask, network_fitness
-from morphoplast.plasticity.rules import OFF_ON
+from morphoplast.plasticity.rules import OFF_ON, hebbian_decay_numpy
 
 
 def _frozen_mismatches(name, task, dims):
@@ -330,3 +331,32 @@ def test_unknown_backend_is_named():
     net = Network.from_record(load_golden("cartpole_networks")[0], 4, 2)
     with pytest.raises(ValueError, match="unknown backend 'gpu'"):
         evaluate(net, Episodes("cartpole", seeds=(42,)), Points.one(), backend="gpu")
+
+
+@njit(cache=True)
+def _hebbian_update(p, h, w, absd, n_rows, decay, eta):
+    lanes_hebbian_update(p, h, w, absd, n_rows, decay, eta)
+
+
+def test_hebbian_update_kernel_equals_the_published_rule_in_numpy():
+    """``lanes_hebbian_update`` (the update of every all-on block) gives, bit for bit, the
+    published rule of plain float32 NumPy per lane, then w + delta and |delta|, on values
+    of every magnitude: subnormal, signed zeros, large."""
+    rng = np.random.default_rng(41)
+    n = 97
+    magnitude = 2.0 ** rng.integers(-140, 8, size=(2, n, LANES))
+    p, h = (rng.choice([-1.0, 1.0], (n, LANES)) * m for m in magnitude)
+    p, h = p.astype(np.float32), h.astype(np.float32)
+    p[0, :4], h[1, :4] = [0.0, -0.0, 0.0, -0.0], [-0.0, 0.0, 0.0, -0.0]
+    w = rng.normal(0, 1, (n, LANES)).astype(np.float32)
+    eta = rng.choice([-0.2, -0.01, 0.0, 1e-3, 0.05], LANES)
+    lam = rng.choice([0.0, 0.01, 0.5, 1.0], LANES)
+    p_new = np.stack(
+        [hebbian_decay_numpy(p[:, j], h[:, j], None, eta[j], lam[j]) for j in range(LANES)], 1
+    )
+    delta = p_new - p
+    got_p, got_w, got_abs = p.ravel().copy(), w.ravel().copy(), np.empty(n * LANES, np.float32)
+    factors = np.concatenate([np.float32(1.0 - lam), np.float32(eta)]).astype(np.float32)
+    _hebbian_update(got_p, h.ravel(), got_w, got_abs, n, factors[:LANES], factors[LANES:])
+    for got, want in ((got_p, p_new), (got_w, w + delta), (got_abs, np.abs(delta))):
+        assert np.array_equal(got.view(np.uint32), want.ravel().view(np.uint32))

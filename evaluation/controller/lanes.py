@@ -29,6 +29,7 @@ from .intrinsics import (
     _lane_ptr,
     _splat,
     _vf,
+    _vfabs,
     _vfma,
     _vi,
 )
@@ -680,6 +681,39 @@ lanes_column_sums_add = _column_sums_intrinsic(
     + ..., so that rows summed a chunk at a time give the bits of one sum over them all.""",
     accumulate=True,
 )
+
+
+@intrinsic
+def lanes_hebbian_update(typingctx, p, h, w, absd, n_rows, decay, eta):
+    """The published rule on n_rows rows of LANES (edge, lane) slots, every lane updating:
+    p' = round(decay p) + round(eta h), w += p' - p, absd = |p' - p| (rollout's
+    ``_rule_value`` and ``commit_update`` with ``on`` all ones: the same bits). decay, eta:
+    LANES float32 factors per lane, loaded once: the loop that numba makes of the lanes
+    reloads them per row (the stores may alias them) and tests the lanes' count."""
+    _check_lane_arrays(p, h, w, absd, decay, eta)
+    sig = types.void(p, h, w, absd, types.intp, decay, eta)
+
+    def codegen(context, builder, signature, args):
+        b, i64 = builder, ir.IntType(64)
+        n_, ty = args[4], signature.args
+
+        def row(m, at):  # pointer to row ``at`` of argument m
+            return _lane_ptr(context, b, ty[m], args[m], b.mul(at, ir.Constant(i64, LANES)))
+
+        neg_zero = _vf(-0.0)
+        decay_v = b.load(row(5, ir.Constant(i64, 0)), align=4)
+        eta_v = b.load(row(6, ir.Constant(i64, 0)), align=4)
+        with cgutils.for_range(b, n_) as loop:
+            k = loop.index
+            pv, hv, wv = (b.load(row(m, k), align=4) for m in (0, 1, 2))
+            p_new = b.fadd(_vfma(b, decay_v, pv, neg_zero), _vfma(b, eta_v, hv, neg_zero))
+            delta = b.fsub(p_new, pv)
+            b.store(p_new, row(0, k), align=4)
+            b.store(b.fadd(wv, delta), row(2, k), align=4)
+            b.store(_vfabs(b, delta), row(3, k), align=4)
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 @njit(**_JIT)
