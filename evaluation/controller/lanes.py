@@ -94,7 +94,7 @@ _M_N, _M_E, _M_ROWS, _M_ZERO, _M_TMP, _M_FMA, _M_MULADD, _M_ADD, _M_TAIL = range
 _M_FMA_FIRST, _M_MULADD_FIRST, _M_FUSED = 9, 10, 11
 _M_FUSED_LEVEL, _M_ADD_LEVEL = 12, 15  # per tree level: 3 counts each
 _M_ROWS_COMPUTED = 18  # how many rows get a sum and tanh (listed after the instructions)
-_M_ROWS_AT = 19  # where the rows program starts in ops (-1: none, see ``_rows_program``)
+_M_ROWS_AT = 19  # where the rows program starts in ops (-1: none, see ``_row_groups_program``)
 _TREE = (0, 4, 1, 5, 2, 6, 3, 7)  # leaf order of the reduction tree
 
 
@@ -111,7 +111,7 @@ class LaneProgram(NamedTuple):
         words; the tail's, four words each (offsets; the opcode in the last word's
         high bits, see ``lanes_iteration``); then the computed rows, ascending, as offsets;
         then, for a sequential plan on a CPU where subnormal products are fast, the
-        rows program (``_rows_program``), which ``lanes_iteration`` runs instead.
+        rows program (``_row_groups_program``), which ``lanes_iteration`` runs instead.
     edges: int32[2 * E]: (post, pre) of plan edge k, premultiplied by LANES
         (for the plasticity trace ``H[k] += Y[post] * X[pre]``).
     """
