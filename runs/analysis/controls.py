@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from pandas.api.types import is_numeric_dtype
 from scipy import stats
 
 Z95 = float(stats.norm.ppf(0.975))
@@ -81,7 +82,9 @@ def oracle_gains(sweep: pd.DataFrame) -> pd.DataFrame:
     f["gain"] = f["rewards"].map(np.mean) - f["baseline_rewards"].map(np.mean)
     keys = [c for c in UNIT if c in f.columns]
     f["_order"] = np.arange(len(f))
-    f = f.fillna({c: -1 for c in keys if c != "network_id" and f[c].dtype != object})
+    # numeric keys only: a missing string key stays missing (pandas will not fill a str
+    # column with an int)
+    f = f.fillna({c: -1 for c in keys if c != "network_id" and is_numeric_dtype(f[c])})
     best = f.sort_values(["gain", "_order"], ascending=[False, True]).drop_duplicates(
         keys, keep="first"
     )
