@@ -307,14 +307,15 @@ def test_fma_f32_numpy_rounds_once():
     goes wrong; and the plain float64 route does go wrong there (teeth)."""
     rng = np.random.default_rng(8)
     k = 200_000
-    a = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
-    b = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
-    c = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
-    # near midpoints: c cancels a * b down to a float32 midpoint, plus or minus a little
-    p = a.astype(np.float64) * b
-    mid = p.astype(np.float32).astype(np.float64)
-    mid = mid + np.spacing(mid.astype(np.float32)).astype(np.float64) / 2
-    c_mid = (mid - p + rng.normal(size=k) * np.abs(p) * 2.0**-60).astype(np.float32)
+    with np.errstate(over="ignore"):  # magnitudes up to 1e40 on purpose: some cast to inf
+        a = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
+        b = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
+        c = (rng.normal(size=k) * 10.0 ** rng.integers(-20, 20, k)).astype(np.float32)
+        # near midpoints: c cancels a * b down to a float32 midpoint, plus or minus a little
+        p = a.astype(np.float64) * b
+        mid = p.astype(np.float32).astype(np.float64)
+        mid = mid + np.spacing(mid.astype(np.float32)).astype(np.float64) / 2
+        c_mid = (mid - p + rng.normal(size=k) * np.abs(p) * 2.0**-60).astype(np.float32)
     c[: k // 2] = c_mid[: k // 2]
     special = np.array([0.0, -0.0, np.inf, -np.inf, 1e-45, -1e-45, 3.4e38], np.float32)
     a = np.concatenate([a, np.repeat(special, 7)])  # every pair of specials,

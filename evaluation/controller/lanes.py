@@ -300,13 +300,13 @@ def _rows_only_program(n, e, row, pre, computed, edges) -> LaneProgram:
     return LaneProgram(meta, ops, edges)
 
 
-def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.ndarray:
-    """A sequential plan's sums row by row (the fast form's, ``fast.fast_iteration``; the
-    exact one runs them grouped, ``_row_groups_program``): for each computed row r, the
-    words (r, first edge of r, its edge count L) and the L edges' pre, as offsets.
-    The plan lists the edges row by row, each row's in its summation order (ascending
-    pre), so row r's weights are the L consecutive rows from its first edge on. The rows
-    are independent and listed by edge count, so that the jump on the count is predicted."""
+def _rows_by_count(row: np.ndarray, pre: np.ndarray, computed: np.ndarray):
+    """A sequential plan's computed rows in the order both rows programs list them, by
+    edge count (stable, so ascending within a count: the jump on the count is predicted,
+    and in ``_row_groups_program`` it is a group's loop invariant): (rows, their edge
+    counts, their first edges, the pre of their edges in that order). The plan lists the
+    edges row by row, each row's in its summation order (ascending pre), so row r's
+    weights are the consecutive rows from its first edge on."""
     if np.any(np.diff(row) < 0):
         raise AssertionError("a sequential plan lists its edges row by row")
     counts = np.bincount(row, minlength=computed.size)
@@ -314,34 +314,46 @@ def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.
     order = np.flatnonzero(computed)
     order = order[np.argsort(counts[order], kind="stable")]
     per_row = counts[order]
-    sizes = 3 + per_row
-    at = np.cumsum(sizes) - sizes  # each row's header
-    words = np.empty(int(sizes.sum()), np.int64)
-    words[at], words[at + 1], words[at + 2] = order * LANES, first[order] * LANES, per_row
     within = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
-    edges = np.repeat(first[order], per_row) + within
-    words[np.repeat(at + 3, per_row) + within] = pre[edges] * LANES
-    return words.astype(np.int32)
+    return order, per_row, first[order], pre[np.repeat(first[order], per_row) + within]
+
+
+def _row_words(headers: list[np.ndarray], per_row: np.ndarray, pres: np.ndarray) -> np.ndarray:
+    """Each row's header words (``headers``: one array per word) followed by the pre of
+    its ``per_row`` edges (``pres``, row after row)."""
+    sizes = len(headers) + per_row
+    at = np.cumsum(sizes) - sizes
+    words = np.empty(int(sizes.sum()), np.int64)
+    for m, header in enumerate(headers):
+        words[at + m] = header
+    within = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
+    words[np.repeat(at + len(headers), per_row) + within] = pres
+    return words
+
+
+def _rows_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.ndarray:
+    """A sequential plan's sums row by row (the fast form's, ``fast.fast_iteration``; the
+    exact one runs them grouped, ``_row_groups_program``): for each computed row r, in
+    ``_rows_by_count``'s order, the words (r, first edge of r, its edge count L) and the L
+    edges' pre, as offsets."""
+    order, per_row, first, pres = _rows_by_count(row, pre, computed)
+    headers = [order * LANES, first * LANES, per_row]
+    return _row_words(headers, per_row, pres * LANES).astype(np.int32)
 
 
 def _row_groups_program(row: np.ndarray, pre: np.ndarray, computed: np.ndarray) -> np.ndarray:
-    """``_rows_program``'s rows grouped by edge count, for ``_rows_iteration``: the number
-    of groups, then per group its count L and its number of rows, then each of its rows'
-    words (r, first edge of r) and the L edges' pre, as offsets. The count is then a loop
-    invariant of the group, and one switch on it serves the group's rows."""
-    words = _rows_program(row, pre, computed).astype(np.int64)
-    counts = np.bincount(row, minlength=computed.size)[np.flatnonzero(computed)]
-    per_row = np.sort(counts, kind="stable")
-    at = np.cumsum(3 + per_row) - (3 + per_row)
-    keep = np.ones(words.size, dtype=bool)
-    keep[at + 2] = False  # each row's count word
-    rows_words = words[keep]
+    """A sequential plan's sums for ``_rows_iteration``: the rows of ``_rows_by_count``
+    grouped by edge count; the number of groups, then per group its count L and its number
+    of rows, then each of its rows' words (r, first edge of r) and the L edges' pre, as
+    offsets. One switch on the count then serves the group's rows."""
+    order, per_row, first, pres = _rows_by_count(row, pre, computed)
+    words = _row_words([order * LANES, first * LANES], per_row, pres * LANES)
     sizes, n_rows = np.unique(per_row, return_counts=True)
     out, start = [np.array([sizes.size], np.int64)], 0
     for size, count in zip(sizes, n_rows, strict=True):
-        length = int(count) * (2 + int(size))
-        out += [np.array([size, count], np.int64), rows_words[start : start + length]]
-        start += length
+        end = start + int(count) * (2 + int(size))  # the group's words
+        out += [np.array([size, count], np.int64), words[start:end]]
+        start = end
     return np.concatenate(out).astype(np.int32)
 
 
