@@ -253,7 +253,7 @@ def _think_block(
     lanes_row_flags(X, xo, meta[0], FX, fo)  # the inputs were just written
     if trace and not SLOW_SUBNORMALS and thinking_steps > 0:  # it starts the trace at +0
         _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
-                             thinking_steps)  # fmt: skip
+                             thinking_steps, no_iteration_hook, 0)  # fmt: skip
         return
     if trace:
         H[ho : ho + n_edges * LANES] = 0.0
@@ -276,8 +276,13 @@ def _edge_rows(pair):
     return np.int64(pair & _LOW_WORD), np.int64(pair >> _HIGH_WORD)
 
 
+@njit(inline="always", **_JIT)
+def no_iteration_hook(ctx, X, xo, Y, yo):
+    """``_think_block_grouped``'s hook of the published rule: nothing to do per iteration."""
+
+
 @njit(inline="always", **_LEAF_JIT)
-def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T):
+def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, T, hook, ctx):
     """``_think_block``'s traced iterations four (then two, then one) at a time, where
     subnormal products are plain (no flags to read): with five state buffers (S[t-1] ..
     S[t+3]: X, Y and Z's three blocks) each edge's trace takes the four iterations'
@@ -286,7 +291,9 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
     store of h instead of four (the trace loop is bound by its loads and stores). The first
     pass adds to the +0 of Z's ZERO row instead of h (T > 0), so h needs no zeroing before.
     The flags are neither written nor read (SLOW_SUBNORMALS is False). The final states are
-    then copied where ``_think_block`` leaves them if they are not there."""
+    then copied where ``_think_block`` leaves them if they are not there. ``hook(ctx, S, so,
+    S', so')`` is called for each iteration S -> S', in their order, after its pass's trace
+    (a general rule's neuron sums, ``rollout_rules``; ``no_iteration_hook`` here)."""
     n, n_edges, xb = meta[0], meta[1], meta[2] * LANES
     pairs = edges[: 2 * n_edges].view(np.uint64)  # (post, pre): one load per edge, not two
     # the ring of buffers S[t-1], S[t], ...: arrays, offsets, and which (0 X, 1 Y, 2.. Z)
@@ -308,6 +315,10 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
                 H, o, C, c0 + k * c_step, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1,
                 o1 + pre, A3, o3 + post, A2, o2 + pre, A4, o4 + post, A3, o3 + pre
             )  # fmt: skip
+        hook(ctx, A0, o0, A1, o1)
+        hook(ctx, A1, o1, A2, o2)
+        hook(ctx, A2, o2, A3, o3)
+        hook(ctx, A3, o3, A4, o4)
         C, c0, c_step = H, ho, LANES
         A0, A1, A2, A3, A4 = A4, A0, A1, A2, A3
         o0, o1, o2, o3, o4 = o4, o0, o1, o2, o3
@@ -320,6 +331,8 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
             post, pre = _edge_rows(pairs[k])
             lanes_muladd2(H, o, C, c0 + k * c_step, A1, o1 + post, A0, o0 + pre, A2, o2 + post,
                           A1, o1 + pre)  # fmt: skip
+        hook(ctx, A0, o0, A1, o1)
+        hook(ctx, A1, o1, A2, o2)
         C, c0, c_step = H, ho, LANES
         A0, A1, A2 = A2, A0, A1
         o0, o1, o2 = o2, o0, o1
@@ -330,6 +343,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
             lanes_muladd(H, o, A1, o1 + post, A0, o0 + pre, C, c0 + k * c_step)
+        hook(ctx, A0, o0, A1, o1)
         A0, o0, i0 = A1, o1, i1
     # where _think_block leaves the final states: X (T even) or Y (T odd)
     if i0 != T % 2:

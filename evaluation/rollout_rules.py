@@ -31,7 +31,7 @@ from .controller import (
     lanes_muladd_guarded,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT, fma_f32
+from .controller.intrinsics import _LANE_SHIFT, SLOW_SUBNORMALS, fma_f32
 from .rollout import (
     _ALL_ON,
     DW1,
@@ -41,6 +41,7 @@ from .rollout import (
     PHASE1,
     PHASE1_LENGTH,
     TOTAL,
+    _think_block_grouped,
     commit_update,
 )
 
@@ -56,42 +57,58 @@ SUM_A, SUM_B, SUM_Q = 1, 2, 4  # bits of ``sums``: which neuron sums a rule read
 
 
 @njit(cache=True, error_model="numpy", fastmath=False)
-def _neuron_sums(X, Y, xo, m, SA, SB, SQ, sums):
-    """SA += X, SB += Y, SQ += round(Y * Y) over m entries from xo, each only if its bit
-    is in ``sums`` (float32; each written as an fma: a * 1 + c = round(a + c),
-    a * a + -0 = round(a * a), the same bits and fast on subnormal operands)."""
+def _neuron_sums(X, xo, Y, yo, m, SA, SB, SQ, so, sums):
+    """SA += X, SB += Y, SQ += round(Y * Y) over m entries (X's from xo, Y's from yo, the
+    sums' from so), each only if its bit is in ``sums`` (float32; each written as an fma:
+    a * 1 + c = round(a + c), a * a + -0 = round(a * a), the same bits and fast on
+    subnormal operands)."""
     x = X[xo : xo + m]
-    y = Y[xo : xo + m]
+    y = Y[yo : yo + m]
     if sums & SUM_A:
-        a = SA[xo : xo + m]
+        a = SA[so : so + m]
         for i in range(m):
             a[i] = fma_f32(x[i], _ONE, a[i])
     if sums & SUM_B:
-        bb = SB[xo : xo + m]
+        bb = SB[so : so + m]
         for i in range(m):
             bb[i] = fma_f32(y[i], _ONE, bb[i])
     if sums & SUM_Q:
-        q = SQ[xo : xo + m]
+        q = SQ[so : so + m]
         for i in range(m):
             q[i] = fma_f32(fma_f32(y[i], y[i], _NEG_ZERO), _ONE, q[i])
 
 
+@njit(inline="always", error_model="numpy")
+def _add_neuron_sums(ctx, X, xo, Y, yo):
+    """The grouped trace's hook (``rollout._think_block_grouped``): one iteration X -> Y's
+    neuron sums, ctx = (SA, SB, SQ, their offset, entries, SUM_* bits)."""
+    SA, SB, SQ, so, m, sums = ctx
+    if sums:
+        _neuron_sums(X, xo, Y, yo, m, SA, SB, SQ, so, sums)
+
+
 @njit(cache=True, error_model="numpy")
 def _think_block_sums(
-    ops, meta, edges, W, wo, X, Y, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps, sums
+    ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps, sums
 ):
     """T thinking iterations of one block with the trace H and the neuron sums the rule
-    reads (``sums``: SUM_A | SUM_B | SUM_Q bits)."""
+    reads (``sums``: SUM_A | SUM_B | SUM_Q bits). Where subnormal products are plain, in
+    ``rollout``'s grouped form (Z: its three more state buffers), the sums its hook."""
     n = meta[0]
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)
-    H[ho : ho + n_edges * LANES] = 0.0
     if sums & SUM_A:
         SA[xo : xo + n * LANES] = 0.0
     if sums & SUM_B:
         SB[xo : xo + n * LANES] = 0.0
     if sums & SUM_Q:
         SQ[xo : xo + n * LANES] = 0.0
+    if not SLOW_SUBNORMALS and thinking_steps > 0:  # it starts the trace at +0
+        ctx = (SA, SB, SQ, xo, n * LANES, sums)
+        _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
+                             thinking_steps, _add_neuron_sums, ctx)  # fmt: skip
+        return
+    H[ho : ho + n_edges * LANES] = 0.0
     for _ in range(thinking_steps):
         lanes_iteration(ops, meta, W, wo, X, xo, Y, xo, FX, FY, fo)
         for k in range(n_edges):
@@ -102,7 +119,7 @@ def _think_block_sums(
         # plain float32 adds and products, each written as an fma (a * 1 + c = round(a + c),
         # a * a + -0 = round(a * a)): the same bits, without the slow subnormal assists
         if sums:
-            _neuron_sums(X, Y, xo, n * LANES, SA, SB, SQ, sums)
+            _neuron_sums(X, xo, Y, xo, n * LANES, SA, SB, SQ, xo, sums)
         X, Y = Y, X
         FX, FY = FY, FX
 
@@ -227,6 +244,8 @@ def _run_batch_general(
             W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
     X = aligned_zeros(n_blocks * XB, F32)
     Y = aligned_zeros(n_blocks * XB, F32)
+    # three more state buffers of a block, where the trace is grouped (_think_block_sums)
+    Z = aligned_zeros(3 * XB if trace and not SLOW_SUBNORMALS else 0, F32)
     FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)
     FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
     nbp = n_blocks if trace else 0
@@ -284,7 +303,7 @@ def _run_batch_general(
         for b in range(blocks):
             if trace:
                 _think_block_sums(
-                    ops, meta, edges, W, b * WB, X, Y, b * XB, FX, FY, b * n_rows, H, b * EB,
+                    ops, meta, edges, W, b * WB, X, Y, Z, b * XB, FX, FY, b * n_rows, H, b * EB,
                     SA, SB, SQ, thinking_steps, sums
                 )
             else:  # frozen (or no edges): every lane has the weights w0

@@ -45,6 +45,7 @@ from morphoplast.evaluation.controller import lanes as lanes_module
 from morphoplast.evaluation.controller.blas import sgemv_t_row
 from morphoplast.evaluation.controller.intrinsics import fma_f32
 from morphoplast.evaluation.rollout import _think_block_grouped
+from morphoplast.evaluation.rollout_rules import SUM_A, SUM_B, SUM_Q, _add_neuron_sums, _neuron_sums
 from numba import njit
 
 F32 = np.float32
@@ -1077,23 +1078,28 @@ def test_lockstep_rollout_equals_scalar_rollout_on_random_networks(case):
 
 
 @njit(cache=True)
-def _traced_one_at_a_time(ops, meta, edges, W, X, Y, FX, FY, H, T):
+def _traced_one_at_a_time(ops, meta, edges, W, X, Y, FX, FY, H, T, S):
     """T iterations and the Hebbian trace H[k] += y[post] * x[pre] after each (spec
-    section 4's order), two buffers; the final states in X (T even) or Y (T odd)."""
+    section 4's order), two buffers; the final states in X (T even) or Y (T odd); and a
+    general rule's neuron sums (S: SA, SB, SQ) of each iteration in turn."""
     H[:] = 0.0
+    m = meta[0] * LANES
     for _ in range(T):
         lanes_iteration(ops, meta, W, 0, X, 0, Y, 0, FX, FY, 0)
         for k in range(meta[1]):
             o, post, pre = k * LANES, edges[2 * k], edges[2 * k + 1]
             lanes_muladd(H, o, Y, post, X, pre, H, o)
+        _neuron_sums(X, 0, Y, 0, m, S[0], S[1], S[2], 0, SUM_A | SUM_B | SUM_Q)
         X, Y = Y, X
         FX, FY = FY, FX
 
 
 @njit(cache=True)
-def _traced_in_groups(ops, meta, edges, W, X, Y, Z, FX, FY, H, T):
+def _traced_in_groups(ops, meta, edges, W, X, Y, Z, FX, FY, H, T, S):
     H[:] = 0.0
-    _think_block_grouped(ops, meta, edges, W, 0, X, Y, Z, 0, FX, FY, 0, H, 0, T)
+    ctx = (S[0], S[1], S[2], 0, meta[0] * LANES, SUM_A | SUM_B | SUM_Q)
+    _think_block_grouped(ops, meta, edges, W, 0, X, Y, Z, 0, FX, FY, 0, H, 0, T,
+                         _add_neuron_sums, ctx)  # fmt: skip
 
 
 def test_the_trace_of_iterations_in_groups_is_the_trace_of_each():
@@ -1102,7 +1108,8 @@ def test_the_trace_of_iterations_in_groups_is_the_trace_of_each():
     time: the same trace bits and final states, where ``_think_block`` leaves them, for T
     up to 21 (every rotation of the ring with each remainder: the final states copied back
     or already in place), on BLAS-order and sequential plans, states from +-10 down to
-    subnormal."""
+    subnormal; and its hook sees each iteration's states in turn (a general rule's neuron
+    sums, ``rollout_rules._add_neuron_sums``, the same bits as iteration by iteration)."""
     rng = np.random.default_rng(31)
     networks = [
         (n, *_random_network(rng, n, kind)) for n in (5, 100) for kind in ("sparse", "rows")
@@ -1123,9 +1130,15 @@ def test_the_trace_of_iterations_in_groups_is_the_trace_of_each():
             want = [start.copy(), np.zeros_like(start)]
             H_got, H_want = np.zeros(max(e, 1) * LANES, F32), np.ones(max(e, 1) * LANES, F32)
             flags = [np.zeros(rows, np.uint8) for _ in range(4)]
-            _traced_in_groups(prog.ops, prog.meta, prog.edges, W, *got, *flags[:2], H_got, T)
-            _traced_one_at_a_time(prog.ops, prog.meta, prog.edges, W, *want, *flags[2:], H_want, T)
+            S_got = tuple(np.zeros(n * LANES, F32) for _ in range(3))
+            S_want = tuple(np.zeros(n * LANES, F32) for _ in range(3))
+            _traced_in_groups(prog.ops, prog.meta, prog.edges, W, *got, *flags[:2], H_got, T,
+                              S_got)  # fmt: skip
+            _traced_one_at_a_time(prog.ops, prog.meta, prog.edges, W, *want, *flags[2:], H_want,
+                                  T, S_want)  # fmt: skip
             assert np.array_equal(bits(H_got), bits(H_want)), (n, e, T)
+            for got_sum, want_sum in zip(S_got, S_want, strict=True):
+                assert np.array_equal(bits(got_sum), bits(want_sum)), (n, e, T)
             final = got[T % 2][: n * LANES]
             assert np.array_equal(bits(final), bits(want[T % 2][: n * LANES])), (n, e, T)
             assert e == 0 or np.any(H_got != 0), (n, e, T)  # a trace to compare
