@@ -209,8 +209,9 @@ def _decay_plus(p, lam, c, s):
 
 
 MAX_MORPHOGEN_GAINS = 8
-"""``morphogen_signed`` has gains g0..g7; a neuron whose dominant morphogen is beyond them
-(never with the published 3-4 morphogens) uses the last one."""
+"""``morphogen_signed`` has gains g0..g7 (its kernel writes out a select per gain); a neuron
+whose dominant morphogen is beyond them (never with the published 3-4 morphogens) uses the
+last one."""
 
 
 @njit(cache=True)
@@ -254,12 +255,17 @@ def oja_numpy(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
 def morphogen_signed(p, e, h, a, b, q, w, w0, T, eta, lam, theta, tag, mr, mn):
     """p <- (1 - lam) p + eta_e h, eta_e = eta * g[dominant morphogen of the source]
     (formed in float64, rounded once)."""
-    # the gain by selects over the gains, not by a run-time tuple index (which makes the
-    # tuple a stack array and stops the per-lane loop from vectorising)
-    t = min(tag, MAX_MORPHOGEN_GAINS - 1)  # beyond the gains: the last one
+    # the gain by selects written out, one per gain (MAX_MORPHOGEN_GAINS of them), not by
+    # a run-time tuple index: that, in a loop over the gains too, makes the tuple a stack
+    # array and keeps the per-lane loop scalar (an update 3x slower)
     g = theta[0]
-    for i in range(1, MAX_MORPHOGEN_GAINS):
-        g = theta[i] if t == i else g
+    g = theta[1] if tag == 1 else g
+    g = theta[2] if tag == 2 else g
+    g = theta[3] if tag == 3 else g
+    g = theta[4] if tag == 4 else g
+    g = theta[5] if tag == 5 else g
+    g = theta[6] if tag == 6 else g
+    g = theta[7] if tag >= 7 else g  # beyond the gains: the last one
     return _decay_plus(p, lam, np.float32(eta * g), h), e
 
 
