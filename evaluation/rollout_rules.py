@@ -92,8 +92,9 @@ def _think_block_sums(
     ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho, SA, SB, SQ, thinking_steps, sums
 ):
     """T thinking iterations of one block with the trace H and the neuron sums the rule
-    reads (``sums``: SUM_A | SUM_B | SUM_Q bits). Where subnormal products are plain, in
-    ``rollout``'s grouped form (Z: its three more state buffers), the sums its hook."""
+    reads (``sums``: SUM_A | SUM_B | SUM_Q bits). Where subnormal products are plain, the
+    trace is ``rollout``'s grouped form (Z: its three more state buffers), which adds the
+    sums of each iteration through its hook (``_add_neuron_sums``)."""
     n = meta[0]
     n_edges = meta[1]
     lanes_row_flags(X, xo, meta[0], FX, fo)
