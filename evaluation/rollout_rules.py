@@ -104,8 +104,8 @@ def _think_block_sums(
         SB[xo : xo + n * LANES] = 0.0
     if sums & SUM_Q:
         SQ[xo : xo + n * LANES] = 0.0
+    ctx = (SA, SB, SQ, xo, n * LANES, sums)
     if not SLOW_SUBNORMALS and thinking_steps > 0:  # it starts the trace at +0
-        ctx = (SA, SB, SQ, xo, n * LANES, sums)
         _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho,
                              thinking_steps, _add_neuron_sums, ctx)  # fmt: skip
         return
@@ -117,10 +117,7 @@ def _think_block_sums(
             post, pre = edges[2 * k], edges[2 * k + 1]
             flags = FY[fo + (post >> _LANE_SHIFT)] | FX[fo + (pre >> _LANE_SHIFT)]
             lanes_muladd_guarded(flags, 7, H, o, Y, xo + post, X, xo + pre, H, o)
-        # plain float32 adds and products, each written as an fma (a * 1 + c = round(a + c),
-        # a * a + -0 = round(a * a)): the same bits, without the slow subnormal assists
-        if sums:
-            _neuron_sums(X, xo, Y, xo, n * LANES, SA, SB, SQ, xo, sums)
+        _add_neuron_sums(ctx, X, xo, Y, xo)
         X, Y = Y, X
         FX, FY = FY, FX
 

@@ -314,8 +314,12 @@ def _rows_by_count(row: np.ndarray, pre: np.ndarray, computed: np.ndarray):
     order = np.flatnonzero(computed)
     order = order[np.argsort(counts[order], kind="stable")]
     per_row = counts[order]
-    within = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
-    return order, per_row, first[order], pre[np.repeat(first[order], per_row) + within]
+    return order, per_row, first[order], pre[np.repeat(first[order], per_row) + _ranks(per_row)]
+
+
+def _ranks(per_row: np.ndarray) -> np.ndarray:
+    """Each edge's rank within its row, for rows of ``per_row`` edges listed in turn."""
+    return np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
 
 
 def _row_words(headers: list[np.ndarray], per_row: np.ndarray, pres: np.ndarray) -> np.ndarray:
@@ -326,8 +330,7 @@ def _row_words(headers: list[np.ndarray], per_row: np.ndarray, pres: np.ndarray)
     words = np.empty(int(sizes.sum()), np.int64)
     for m, header in enumerate(headers):
         words[at + m] = header
-    within = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
-    words[np.repeat(at + len(headers), per_row) + within] = pres
+    words[np.repeat(at + len(headers), per_row) + _ranks(per_row)] = pres
     return words
 
 
