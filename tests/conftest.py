@@ -1,4 +1,12 @@
-"""``--full-golden``: also run the tests marked ``full_golden`` (every golden row, slow)."""
+"""``--full-golden``: also run the tests marked ``full_golden`` (every golden row, slow).
+
+And numba's start for the package before any test: tests compile their own kernels with
+plain ``numba.njit`` around the package's, and such a kernel loaded from numba's cache
+calls C functions the package binds only when numba is first needed through it
+(``_jit.c_function``, e.g. glibc's tanh): loaded before that, the call would jump to an
+unbound symbol (a segmentation fault, seen when a test file ran alone on a warm cache)."""
+
+from morphoplast import _jit
 
 
 def pytest_addoption(parser):
@@ -10,6 +18,7 @@ def pytest_addoption(parser):
 
 
 def pytest_configure(config):
+    _jit.numba()  # binds the package's C functions (see above)
     config.addinivalue_line("markers", "full_golden: runs only with --full-golden")
 
 

@@ -44,6 +44,7 @@ from morphoplast.evaluation.controller import (
 from morphoplast.evaluation.controller import lanes as lanes_module
 from morphoplast.evaluation.controller.blas import sgemv_t_row
 from morphoplast.evaluation.controller.intrinsics import fma_f32
+from morphoplast.evaluation.controller.tanh import tanh_inplace_by_ranges, tanh_rows
 from morphoplast.evaluation.rollout import _think_block_grouped
 from morphoplast.evaluation.rollout_rules import SUM_A, SUM_B, SUM_Q, _add_neuron_sums, _neuron_sums
 from numba import njit
@@ -132,12 +133,21 @@ def test_tanh_reference_equals_glibc_on_bit_pattern_sample():
     _tanh_scalar(xs, scalar)
     vector = xs.copy()
     tanh_inplace(vector)
+    by_ranges = xs.copy()
+    tanh_inplace_by_ranges(by_ranges)
     assert np.count_nonzero(bits(scalar) != ref) == 0
     assert np.count_nonzero(bits(vector) != ref) == 0
+    assert np.count_nonzero(bits(by_ranges) != ref) == 0
 
 
-def _mismatches_with_glibc(first: int, last: int) -> int:
-    """How many float32 with |bits| in [first, last] (both signs) ``tanh_inplace`` gives
+# the two lane forms of the tanh: row by row (lanes_tanh) and by ranges (tanh_rows)
+LANE_TANHS = pytest.mark.parametrize(
+    "tanh_lanes", [tanh_inplace, tanh_inplace_by_ranges], ids=["row_by_row", "by_ranges"]
+)
+
+
+def _mismatches_with_glibc(first: int, last: int, tanh_lanes) -> int:
+    """How many float32 with |bits| in [first, last] (both signs) ``tanh_lanes`` gives
     other bits than glibc for, in blocks of 2^23 to bound the memory."""
     count = 0
     for sign in (0, 0x80000000):
@@ -145,21 +155,23 @@ def _mismatches_with_glibc(first: int, last: int) -> int:
             b = np.arange(start, min(start + (1 << 23), last + 1), dtype=np.int64) | sign
             xs = b.astype(np.uint32).view(np.float32)
             got = xs.copy()
-            tanh_inplace(got)
+            tanh_lanes(got)
             count += np.count_nonzero(bits(got) != bits(glibc_tanh(xs)))
     return count
 
 
-def test_tanh_reference_every_float_of_the_float32_range():
-    """Every float32 in [2^-13, 2^-4] (both signs, ~150M), where the lane kernel computes
+@LANE_TANHS
+def test_tanh_reference_every_float_of_the_float32_range(tanh_lanes):
+    """Every float32 in [2^-13, 2^-4] (both signs, ~150M), where the lane kernels compute
     in float32. (Checked offline: all 2^32 patterns.)"""
-    assert _mismatches_with_glibc(IDENT, SMALL) == 0
+    assert _mismatches_with_glibc(IDENT, SMALL, tanh_lanes) == 0
 
 
-def test_tanh_reference_every_float_of_the_float64_range():
-    """Every float32 in [2^-4, 9.1] (both signs, ~120M), where the lane kernel computes in
+@LANE_TANHS
+def test_tanh_reference_every_float_of_the_float64_range(tanh_lanes):
+    """Every float32 in [2^-4, 9.1] (both signs, ~120M), where the lane kernels compute in
     float64 (its exp polynomial by Estrin's scheme)."""
-    assert _mismatches_with_glibc(SMALL, SAT) == 0
+    assert _mismatches_with_glibc(SMALL, SAT, tanh_lanes) == 0
 
 
 def test_tanh_numpy_float64_is_the_reference_tanh():
@@ -221,6 +233,47 @@ def test_lanes_tanh_rows_of_every_mix_of_ranges():
 
 
 @njit(cache=True)
+def _tanh_rows(Y, yo, listed, every_row):
+    if every_row:
+        tanh_rows(Y, yo, None, listed.shape[0])
+    else:
+        tanh_rows(Y, yo, listed, listed.shape[0])
+
+
+def test_tanh_rows_by_ranges_every_mix_and_only_the_rows_it_is_given():
+    """``tanh_rows`` (the lockstep kernels' tanh where subnormals are fast) on blocks of up
+    to three rounds of rows, each row a random mix of the ranges (zeros, subnormals, tiny,
+    both arithmetic ranges, saturated, inf, NaN, the range edges) or one value in every
+    lane, at an offset: the listed rows become their tanh, in any order, every other float
+    of the array keeps its bits."""
+    rng = np.random.default_rng(11)
+    specials = np.array([0.0, -0.0, 1e-45, -1e-45, 2**-13, 2**-4, -(2**-4), 9.1, -9.1, 1.0,
+                         np.inf, -np.inf, np.nan], np.float32)  # fmt: skip
+
+    def values(k):
+        kind = rng.integers(0, 4, k)
+        v = rng.choice([-1.0, 1.0], k) * 2.0 ** rng.uniform(-150, 5, k)  # every exponent
+        v[kind == 1] = rng.uniform(-9.5, 9.5, (kind == 1).sum())
+        v[kind == 2] = rng.choice(specials, (kind == 2).sum())
+        return v.astype(np.float32)
+
+    for trial in range(120):
+        n = int(rng.integers(1, 700))
+        yo = int(rng.integers(0, 3)) * LANES
+        Y = np.zeros(yo + (n + 2) * LANES, np.float32)
+        rows = values(n * LANES) if trial % 3 else np.repeat(values(n), LANES)
+        Y[yo : yo + n * LANES] = rows
+        every_row = trial % 2 == 0
+        listed = np.arange(n) if every_row else rng.permutation(n)[: rng.integers(0, n + 1)]
+        listed = (listed * LANES).astype(np.int32)
+        want = Y.copy()
+        at = (yo + listed[:, None] + np.arange(LANES)).ravel()
+        want[at] = glibc_tanh(Y[at])
+        _tanh_rows(Y, yo, listed, every_row)
+        assert np.array_equal(bits(Y), bits(want)), (trial, n, yo)
+
+
+@njit(cache=True)
 def _tiny_lanes_beside_a_small_one(sign):
     """Every float32 bit pattern below 2^-13 (with ``sign``), 15 at a time in lanes 1..15
     of a row whose lane 0 is in the float32 range: the first pattern ``lanes_tanh`` does
@@ -249,12 +302,13 @@ def test_lanes_tanh_leaves_every_tiny_float_beside_small_ones(sign):
     assert _tiny_lanes_beside_a_small_one(np.int32(sign)) == -1
 
 
-def test_tanh_inplace_every_length_and_offset():
+@LANE_TANHS
+def test_tanh_inplace_every_length_and_offset(tanh_lanes):
     rng = np.random.default_rng(1)
     for n in range(0, 70):
         x = (rng.normal(0, 1, n + 3) * 10.0 ** rng.uniform(-6, 1, n + 3)).astype(np.float32)[3:]
         y = x.copy()
-        tanh_inplace(y)
+        tanh_lanes(y)
         assert np.array_equal(bits(y), bits(glibc_tanh(x)))
 
 

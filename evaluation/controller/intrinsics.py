@@ -155,3 +155,27 @@ def _lane_ptr(context, builder, aryty, ary, offset):
     """Pointer to the LANES floats ``ary[offset : offset + LANES]`` (no bounds check)."""
     data = context.make_array(aryty)(context, builder, value=ary).data
     return builder.bitcast(builder.gep(data, [offset]), _VF.as_pointer())
+
+
+@intrinsic
+def stack_words(typingctx, size):
+    """An int64 array of ``size`` (a compile-time constant) on the calling kernel's stack:
+    scratch that costs no allocation and no reference counting. It lives as long as the
+    kernel's frame, so it must not leave the kernel (nor an inlined function's caller)."""
+    if not isinstance(size, types.IntegerLiteral):
+        raise errors.TypingError("stack_words takes a literal size")
+    n = size.literal_value
+    array_type = types.Array(types.int64, 1, "C")
+
+    def codegen(context, builder, signature, args):
+        from numba.np.arrayobj import populate_array
+
+        data = cgutils.alloca_once(builder, ir.IntType(64), size=n)  # in the entry block
+        ary = context.make_array(array_type)(context, builder)
+        intp = context.get_value_type(types.intp)
+        populate_array(ary, data=data, shape=[ir.Constant(intp, n)],
+                       strides=[ir.Constant(intp, 8)], itemsize=ir.Constant(intp, 8),
+                       meminfo=None)  # fmt: skip
+        return ary._getvalue()
+
+    return array_type(size), codegen

@@ -34,7 +34,15 @@ from .intrinsics import (
     _vi,
 )
 from .plan import _HEADER, _TAIL_WIDTH, MODE_SEQUENTIAL, MODE_SGEMV_T, MatvecPlan
-from .tanh import _ABS, _SIGN, SUSPECTS, _finish_lanes, lanes_flags, lanes_tanh
+from .tanh import (
+    _ABS,
+    _SIGN,
+    SUSPECTS,
+    _finish_lanes,
+    lanes_flags,
+    lanes_tanh,
+    tanh_rows,
+)
 
 types = lazy_module("numba.core.types")
 cgutils = lazy_module("numba.core.cgutils")
@@ -871,6 +879,9 @@ def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
     if meta[_M_ROWS_COMPUTED] < meta[_M_N]:
         _tanh_listed_rows(ops, listed, meta[_M_ROWS_COMPUTED], Y, yo, FY, fo)
         return
+    if not SLOW_SUBNORMALS:  # elsewhere each row's flags need its whole tanh at once
+        _tanh_all_rows(Y, yo, meta[_M_N])
+        return
     for r in range(meta[_M_N]):
         o = yo + r * LANES
         mask = lanes_tanh(Y, o)
@@ -880,10 +891,19 @@ def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
             _finish_lanes(Y, o, mask & SUSPECTS)
 
 
+@njit(**_LEAF_JIT)  # not inlined: the passes' loops, inlined in each iteration of a kernel
+def _tanh_all_rows(Y, yo, n):  # (e.g. _think_block_grouped's seven), slowed it by 15-20%
+    """``tanh_rows`` of the n rows of Y at yo."""
+    tanh_rows(Y, yo, None, n)
+
+
 @njit(**_LEAF_JIT)  # not inlined: two inlined tanh loops in one kernel slowed it by up to 35%
 def _tanh_listed_rows(ops, k, count, Y, yo, FY, fo):
     """``lanes_iteration``'s tanh of the rows ops[k : k + count] (offsets)."""
     listed = ops[k : k + count]  # indexed from 0 by the counter: no wraparound code
+    if not SLOW_SUBNORMALS:
+        tanh_rows(Y, yo, listed, count)
+        return
     for i in range(count):
         o = yo + listed[i]
         mask = lanes_tanh(Y, o)

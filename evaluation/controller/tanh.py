@@ -1,7 +1,8 @@
 """The reference's tanh, ``float32(glibc tanh(float64(x)))``, exact and fast.
 
 ``tanh_reference`` (one float32, njit), ``lanes_tanh`` (``LANES`` floats of a row at
-once, an intrinsic), ``tanh_inplace`` (a whole array), and the magnitude flags of a row
+once, an intrinsic), ``tanh_rows`` (many rows, by ranges: the lockstep kernels' form where
+subnormals are fast), ``tanh_inplace`` (a whole array), and the magnitude flags of a row
 (``lanes_flags``) that the lockstep kernels (lanes.py) use to choose how to multiply.
 """
 
@@ -31,6 +32,7 @@ from .intrinsics import (
     _vfabs,
     _vfma,
     _vi,
+    stack_words,
 )
 
 types = lazy_module("numba.core.types")
@@ -281,6 +283,104 @@ def lanes_tanh(typingctx, a, offset):
     return sig, codegen
 
 
+# The same tanh by ranges, in passes over many rows (``lanes.tanh_rows``): a row's lanes
+# usually mix ranges, and which ranges a row needs changes from row to row, so the one
+# pass of ``lanes_tanh`` mispredicts its range branches (in Acrobot evaluations, most of
+# its time went to them). A first pass settles the lanes that need no arithmetic and
+# lists the rows that still need a range; then each range's arithmetic runs on its listed
+# rows only, with no branch to guess. Each lane does the same arithmetic as in
+# ``lanes_tanh``, so the bits are the same.
+
+
+def _lanes_mask(b, word, shift):
+    """Bits shift .. shift + LANES - 1 of an i64 ``word`` as a lane mask."""
+    bits = b.lshr(word, ir.Constant(word.type, shift)) if shift else word
+    return b.bitcast(b.trunc(bits, ir.IntType(LANES)), ir.VectorType(ir.IntType(1), LANES))
+
+
+def _mask_word(b, mask, shift=0):
+    word = b.zext(b.bitcast(mask, ir.IntType(LANES)), ir.IntType(64))
+    return b.shl(word, ir.Constant(word.type, shift)) if shift else word
+
+
+@intrinsic
+def lanes_tanh_settle(typingctx, a, offset):
+    """The first pass of the tanh by ranges on a[offset : offset + LANES], in place: the
+    lanes below 2^-13 keep x (their tanh), from 9.1 on (inf included) they become +-1; the
+    others are left as they are. Returns which lanes are left: bit j for a lane of the
+    float32 range [2^-13, 2^-4) (``lanes_tanh_small_lanes``), bit 16 + j for one of the
+    float64 range [2^-4, 9.1) or NaN (``lanes_tanh_mid_lanes``). One branch: a row all
+    below 2^-13 is left at once."""
+    _check_lane_arrays(a)
+
+    def codegen(context, builder, signature, args):
+        b = builder
+        ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
+        x0 = b.load(ptr, align=4)
+        ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
+        # a row whose lanes are all below 2^-13 is its own tanh: skip it (common, e.g.
+        # in CartPole networks, so this one branch is well predicted)
+        all_tiny = b.icmp_unsigned(
+            "==", _mask_word(b, b.icmp_unsigned("<", ax, _vi(_IDENT_BITS))),
+            ir.Constant(ir.IntType(64), (1 << LANES) - 1)
+        )  # fmt: skip
+        entry = b.block
+        with b.if_then(b.not_(all_tiny)):
+            small = b.icmp_unsigned("<", b.sub(ax, _vi(_IDENT_BITS)),
+                                    _vi(_SMALL_BITS - _IDENT_BITS))  # fmt: skip
+            sat = b.icmp_unsigned("<=", b.sub(ax, _vi(_SAT_BITS)), _vi(_EXP - _SAT_BITS))
+            mid = b.and_(b.icmp_unsigned(">=", ax, _vi(_SMALL_BITS)), b.not_(sat))
+            one = b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
+            b.store(b.select(sat, one, x0), ptr, align=4)
+            left = b.or_(_mask_word(b, small), _mask_word(b, mid, LANES))
+            work = b.block
+        lanes = b.phi(left.type)
+        lanes.add_incoming(ir.Constant(left.type, 0), entry)
+        lanes.add_incoming(left, work)
+        return lanes
+
+    return types.int64(a, types.intp), codegen
+
+
+def _range_pass_intrinsic(name: str, doc: str, emit):
+    """An intrinsic ``(a, offset, lanes) -> suspects``: ``emit(b, x0, ax, mask)`` gives
+    (results, suspect mask) of the range's arithmetic, stored on the lanes of ``lanes``
+    (a lane mask in an int64) that are not suspect; the suspects are returned, unchanged,
+    for ``_finish_lanes``."""
+
+    def range_pass(typingctx, a, offset, lanes):
+        _check_lane_arrays(a)
+
+        def codegen(context, builder, signature, args):
+            b = builder
+            ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
+            x0 = b.load(ptr, align=4)
+            ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
+            mask = _lanes_mask(b, args[2], 0)
+            y, suspect = emit(b, x0, ax, mask)
+            suspect = b.and_(suspect, mask)
+            b.store(b.select(b.and_(mask, b.not_(suspect)), y, x0), ptr, align=4)
+            return _mask_word(b, suspect)
+
+        return types.int64(a, types.intp, types.int64), codegen
+
+    range_pass.__name__ = name
+    range_pass.__doc__ = doc
+    return intrinsic(range_pass)
+
+
+lanes_tanh_small_lanes = _range_pass_intrinsic(
+    "lanes_tanh_small_lanes",
+    "The float32 range's tanh (``_tanh_small``) on the given lanes of a row, in place.",
+    lambda b, x0, ax, mask: _emit_tanh_small(b, x0, mask),
+)
+lanes_tanh_mid_lanes = _range_pass_intrinsic(
+    "lanes_tanh_mid_lanes",
+    "The float64 range's tanh (``_tanh_mid``) on the given lanes of a row, in place.",
+    lambda b, x0, ax, mask: _emit_tanh_mid(b, x0, ax),
+)
+
+
 def _emit_tanh_small(b, x0, small, zero_others=True):
     """(float32 results, suspect mask) of ``_tanh_small`` on the lanes ``small``; the
     others compute on 0 (subnormal-free; their results are not used), or, without
@@ -413,6 +513,42 @@ def _finish_lanes(a, offset, mask):
             a[offset + j] = tanh_reference(a[offset + j])
 
 
+_TANH_CHUNK = 256  # rows per round of tanh_rows' passes (16 KiB of states: in the L1 cache)
+
+
+@njit(inline="always", **_JIT)
+def tanh_rows(Y, yo, listed, count):
+    """The tanh of ``count`` rows of Y in place: the rows at yo + listed[i] (offsets), or
+    with ``listed`` None at yo + i LANES. The same bits as ``lanes_tanh`` row by row, by
+    ranges (see the notes above ``lanes_tanh_settle``): per round of rows, a pass settles the lanes
+    that need no arithmetic and lists, without a branch, the rows that have lanes of the
+    float32 or the float64 range; then each range's arithmetic runs on its list. The
+    magnitude flags are not computed (only ``SLOW_SUBNORMALS`` kernels read them)."""
+    small = stack_words(_TANH_CHUNK)  # (offset << 16) | lanes, one word per listed row
+    mid = stack_words(_TANH_CHUNK)
+    for start in range(0, count, _TANH_CHUNK):
+        n_small = n_mid = 0
+        for i in range(start, min(start + _TANH_CHUNK, count)):
+            o = yo + (i * LANES if listed is None else listed[i])
+            lanes = lanes_tanh_settle(Y, o)
+            if lanes == 0:  # (the row all below 2^-13 in particular: that branch, merged)
+                continue
+            small[n_small] = (o << 16) | (lanes & SUSPECTS)
+            n_small += (lanes & SUSPECTS) != 0
+            mid[n_mid] = (o << 16) | (lanes >> 16)
+            n_mid += lanes > SUSPECTS
+        for j in range(n_small):
+            o = small[j] >> 16
+            suspects = lanes_tanh_small_lanes(Y, o, small[j] & SUSPECTS)
+            if suspects:
+                _finish_lanes(Y, o, suspects)
+        for j in range(n_mid):
+            o = mid[j] >> 16
+            suspects = lanes_tanh_mid_lanes(Y, o, mid[j] & SUSPECTS)
+            if suspects:
+                _finish_lanes(Y, o, suspects)
+
+
 @njit(**_JIT)
 def tanh_inplace(a):
     """a[:] = tanh_reference(a) (contiguous float32 array), LANES at a time."""
@@ -422,5 +558,15 @@ def tanh_inplace(a):
         mask = lanes_tanh(a, o) & SUSPECTS
         if mask:
             _finish_lanes(a, o, mask)
+    for i in range(full, n):
+        a[i] = tanh_reference(a[i])
+
+
+@njit(**_JIT)
+def tanh_inplace_by_ranges(a):
+    """``tanh_inplace`` by ``tanh_rows``' passes (the same bits)."""
+    n = a.shape[0]
+    full = n - n % LANES
+    tanh_rows(a, 0, None, full // LANES)
     for i in range(full, n):
         a[i] = tanh_reference(a[i])
