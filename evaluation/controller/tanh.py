@@ -292,10 +292,16 @@ def lanes_tanh(typingctx, a, offset):
 # ``lanes_tanh``, so the bits are the same.
 
 
-def _lanes_mask(b, word, shift):
-    """Bits shift .. shift + LANES - 1 of an i64 ``word`` as a lane mask."""
-    bits = b.lshr(word, ir.Constant(word.type, shift)) if shift else word
-    return b.bitcast(b.trunc(bits, ir.IntType(LANES)), ir.VectorType(ir.IntType(1), LANES))
+def _load_row(context, b, signature, args):
+    """(pointer, x, |x|'s bits) of the row ``args[0][args[1] : args[1] + LANES]``."""
+    ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
+    x0 = b.load(ptr, align=4)
+    return ptr, x0, b.and_(b.bitcast(x0, _VI), _vi(_ABS))
+
+
+def _lanes_mask(b, word):
+    """The low LANES bits of an i64 ``word`` as a lane mask."""
+    return b.bitcast(b.trunc(word, ir.IntType(LANES)), ir.VectorType(ir.IntType(1), LANES))
 
 
 def _mask_word(b, mask, shift=0):
@@ -315,9 +321,7 @@ def lanes_tanh_settle(typingctx, a, offset):
 
     def codegen(context, builder, signature, args):
         b = builder
-        ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
-        x0 = b.load(ptr, align=4)
-        ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
+        ptr, x0, ax = _load_row(context, b, signature, args)
         # a row whose lanes are all below 2^-13 is its own tanh: skip it (common, e.g.
         # in CartPole networks, so this one branch is well predicted)
         all_tiny = b.icmp_unsigned(
@@ -353,10 +357,8 @@ def _range_pass_intrinsic(name: str, doc: str, emit):
 
         def codegen(context, builder, signature, args):
             b = builder
-            ptr = _lane_ptr(context, b, signature.args[0], args[0], args[1])
-            x0 = b.load(ptr, align=4)
-            ax = b.and_(b.bitcast(x0, _VI), _vi(_ABS))
-            mask = _lanes_mask(b, args[2], 0)
+            ptr, x0, ax = _load_row(context, b, signature, args)
+            mask = _lanes_mask(b, args[2])
             y, suspect = emit(b, x0, ax, mask)
             suspect = b.and_(suspect, mask)
             b.store(b.select(b.and_(mask, b.not_(suspect)), y, x0), ptr, align=4)
