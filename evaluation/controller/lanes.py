@@ -891,8 +891,8 @@ def _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo):
             _finish_lanes(Y, o, mask & SUSPECTS)
 
 
-@njit(**_LEAF_JIT)  # not inlined: the passes' loops, inlined in each iteration of a kernel
-def _tanh_all_rows(Y, yo, n):  # (e.g. _think_block_grouped's seven), slowed it by 15-20%
+@njit(**_LEAF_JIT)  # not inlined, like _tanh_listed_rows: one copy of the passes' loops,
+def _tanh_all_rows(Y, yo, n):  # not one per iteration of a kernel (_think_block_grouped: 7)
     """``tanh_rows`` of the n rows of Y at yo."""
     tanh_rows(Y, yo, None, n)
 

@@ -283,7 +283,7 @@ def lanes_tanh(typingctx, a, offset):
     return sig, codegen
 
 
-# The same tanh by ranges, in passes over many rows (``lanes.tanh_rows``): a row's lanes
+# The same tanh by ranges, in passes over many rows (``tanh_rows``, below): a row's lanes
 # usually mix ranges, and which ranges a row needs changes from row to row, so the one
 # pass of ``lanes_tanh`` mispredicts its range branches (in Acrobot evaluations, most of
 # its time went to them). A first pass settles the lanes that need no arithmetic and
@@ -305,6 +305,7 @@ def _lanes_mask(b, word):
 
 
 def _mask_word(b, mask, shift=0):
+    """A lane mask as the bits shift .. shift + LANES - 1 of an i64."""
     word = b.zext(b.bitcast(mask, ir.IntType(LANES)), ir.IntType(64))
     return b.shl(word, ir.Constant(word.type, shift)) if shift else word
 
