@@ -214,9 +214,7 @@ def lanes_tanh(typingctx, a, offset):
         else:  # the tiny lanes compute on x too: their s is x (see _emit_tanh_small)
             s_only, suspect_only = _emit_tanh_small(b, x0, small, zero_others=False)
             b.store(b.select(suspect_only, x0, s_only), ptr, align=4)
-        mask_only = b.or_(
-            b.zext(b.bitcast(suspect_only, mask_ty), i64), ir.Constant(i64, _COMPUTED_SMALL)
-        )
+        mask_only = b.or_(_mask_word(b, suspect_only), ir.Constant(i64, _COMPUTED_SMALL))
         b.branch(done)
 
         # the float32 range only if some lane is in [2^-13, 2^-4) (rows of saturated
@@ -246,7 +244,7 @@ def lanes_tanh(typingctx, a, offset):
         sat = b.and_(big, b.icmp_unsigned(">=", ax, _vi(_SAT_BITS)))
         needs_mid = b.xor(big, b.and_(sat, b.icmp_unsigned("<=", ax, _vi(_EXP))))
         any_mid = b.icmp_unsigned("!=", b.bitcast(needs_mid, mask_ty), no_lanes)
-        one = b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
+        one = _signed_one(b, x0)
         after_small_end = b.block
         b.cbranch(any_mid, mid, join)
 
@@ -269,7 +267,7 @@ def lanes_tanh(typingctx, a, offset):
         suspect = b.or_(small_suspect, b.and_(big, big_suspect))
         y = b.select(big, big_y, s)
         b.store(b.select(b.or_(tiny, suspect), x0, y), ptr, align=4)
-        mask = b.or_(b.zext(b.bitcast(suspect, mask_ty), i64), b.or_(took_small, took_mid))
+        mask = b.or_(_mask_word(b, suspect), b.or_(took_small, took_mid))
         join_end = b.block
         b.branch(done)
 
@@ -304,6 +302,11 @@ def _lanes_mask(b, word):
     return b.bitcast(b.trunc(word, ir.IntType(LANES)), ir.VectorType(ir.IntType(1), LANES))
 
 
+def _signed_one(b, x0):
+    """+-1 with the signs of x0's lanes: the tanh from 9.1 on."""
+    return b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
+
+
 def _mask_word(b, mask, shift=0):
     """A lane mask as the bits shift .. shift + LANES - 1 of an i64."""
     word = b.zext(b.bitcast(mask, ir.IntType(LANES)), ir.IntType(64))
@@ -335,7 +338,7 @@ def lanes_tanh_settle(typingctx, a, offset):
                                     _vi(_SMALL_BITS - _IDENT_BITS))  # fmt: skip
             sat = b.icmp_unsigned("<=", b.sub(ax, _vi(_SAT_BITS)), _vi(_EXP - _SAT_BITS))
             mid = b.and_(b.icmp_unsigned(">=", ax, _vi(_SMALL_BITS)), b.not_(sat))
-            one = b.bitcast(b.or_(_vi(0x3F800000), b.and_(b.bitcast(x0, _VI), _vi(_SIGN))), _VF)
+            one = _signed_one(b, x0)
             b.store(b.select(sat, one, x0), ptr, align=4)
             left = b.or_(_mask_word(b, small), _mask_word(b, mid, LANES))
             work = b.block
@@ -472,7 +475,8 @@ VERY_TINY = 1 << 17
 SUBNORMAL = 1 << 18
 _COMPUTED_SMALL = 1 << 19  # (lanes_tanh: which ranges it computed, for profiling)
 _COMPUTED_MID = 1 << 20
-SUSPECTS = (1 << LANES) - 1
+_LANE_BITS = (1 << LANES) - 1  # every lane's bit of a lane mask in an int64
+SUSPECTS = _LANE_BITS  # (lanes_tanh's result: the lanes left for _finish_lanes)
 
 
 def _magnitude_flags(b, ax):
@@ -523,11 +527,11 @@ _TANH_CHUNK = 256  # rows per round of tanh_rows' passes (16 KiB of states: in t
 def tanh_rows(Y, yo, listed, count):
     """The tanh of ``count`` rows of Y in place: the rows at yo + listed[i] (offsets), or
     with ``listed`` None at yo + i LANES. The same bits as ``lanes_tanh`` row by row, by
-    ranges (see the notes above ``lanes_tanh_settle``): per round of rows, a pass settles the lanes
-    that need no arithmetic and lists, without a branch, the rows that have lanes of the
-    float32 or the float64 range; then each range's arithmetic runs on its list. The
+    ranges (see the notes above ``lanes_tanh_settle``): per round of rows, a pass settles
+    the lanes that need no arithmetic and lists, without a branch, the rows that have lanes
+    of the float32 or the float64 range; then each range's arithmetic runs on its list. The
     magnitude flags are not computed (only ``SLOW_SUBNORMALS`` kernels read them)."""
-    small = stack_words(_TANH_CHUNK)  # (offset << 16) | lanes, one word per listed row
+    small = stack_words(_TANH_CHUNK)  # (offset << LANES) | lanes, one word per listed row
     mid = stack_words(_TANH_CHUNK)
     for start in range(0, count, _TANH_CHUNK):
         n_small = n_mid = 0
@@ -536,18 +540,18 @@ def tanh_rows(Y, yo, listed, count):
             lanes = lanes_tanh_settle(Y, o)
             if lanes == 0:  # (the row all below 2^-13 in particular: that branch, merged)
                 continue
-            small[n_small] = (o << 16) | (lanes & SUSPECTS)
-            n_small += (lanes & SUSPECTS) != 0
-            mid[n_mid] = (o << 16) | (lanes >> 16)
-            n_mid += lanes > SUSPECTS
+            small[n_small] = (o << LANES) | (lanes & _LANE_BITS)
+            n_small += (lanes & _LANE_BITS) != 0
+            mid[n_mid] = (o << LANES) | (lanes >> LANES)
+            n_mid += lanes > _LANE_BITS
         for j in range(n_small):
-            o = small[j] >> 16
-            suspects = lanes_tanh_small_lanes(Y, o, small[j] & SUSPECTS)
+            o = small[j] >> LANES
+            suspects = lanes_tanh_small_lanes(Y, o, small[j] & _LANE_BITS)
             if suspects:
                 _finish_lanes(Y, o, suspects)
         for j in range(n_mid):
-            o = mid[j] >> 16
-            suspects = lanes_tanh_mid_lanes(Y, o, mid[j] & SUSPECTS)
+            o = mid[j] >> LANES
+            suspects = lanes_tanh_mid_lanes(Y, o, mid[j] & _LANE_BITS)
             if suspects:
                 _finish_lanes(Y, o, suspects)
 
