@@ -277,7 +277,7 @@ def _edge_rows(pair):
 
 
 @njit(inline="always", **_JIT)
-def no_iteration_hook(ctx, X, xo, Y, yo):
+def no_iteration_hook(ctx, count, A0, o0, A1, o1, A2, o2, A3, o3, A4, o4):
     """``_think_block_grouped``'s hook of the published rule: nothing to do per iteration."""
 
 
@@ -291,9 +291,10 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
     store of h instead of four (the trace loop is bound by its loads and stores). The first
     pass adds to the +0 of Z's ZERO row instead of h (T > 0), so h needs no zeroing before.
     The flags are neither written nor read (SLOW_SUBNORMALS is False). The final states are
-    then copied where ``_think_block`` leaves them if they are not there. ``hook(ctx, S, so,
-    S', so')`` is called for each iteration S -> S', in their order, after its pass's trace
-    (a general rule's neuron sums, ``rollout_rules``; ``no_iteration_hook`` here)."""
+    then copied where ``_think_block`` leaves them if they are not there. After each pass's
+    trace, ``hook(ctx, count, A0, o0, .., A4, o4)`` is given the pass's ``count`` (4, 2 or
+    1) iterations A0 -> A1 -> .. -> A[count] (the buffers beyond them repeat the last; a
+    general rule's neuron sums, ``rollout_rules``; ``no_iteration_hook`` here)."""
     n, n_edges, xb = meta[0], meta[1], meta[2] * LANES
     pairs = edges[: 2 * n_edges].view(np.uint64)  # (post, pre): one load per edge, not two
     # the ring of buffers S[t-1], S[t], ...: arrays, offsets, and which (0 X, 1 Y, 2.. Z)
@@ -315,10 +316,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
                 H, o, C, c0 + k * c_step, A1, o1 + post, A0, o0 + pre, A2, o2 + post, A1,
                 o1 + pre, A3, o3 + post, A2, o2 + pre, A4, o4 + post, A3, o3 + pre
             )  # fmt: skip
-        hook(ctx, A0, o0, A1, o1)
-        hook(ctx, A1, o1, A2, o2)
-        hook(ctx, A2, o2, A3, o3)
-        hook(ctx, A3, o3, A4, o4)
+        hook(ctx, 4, A0, o0, A1, o1, A2, o2, A3, o3, A4, o4)
         C, c0, c_step = H, ho, LANES
         A0, A1, A2, A3, A4 = A4, A0, A1, A2, A3
         o0, o1, o2, o3, o4 = o4, o0, o1, o2, o3
@@ -331,8 +329,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
             post, pre = _edge_rows(pairs[k])
             lanes_muladd2(H, o, C, c0 + k * c_step, A1, o1 + post, A0, o0 + pre, A2, o2 + post,
                           A1, o1 + pre)  # fmt: skip
-        hook(ctx, A0, o0, A1, o1)
-        hook(ctx, A1, o1, A2, o2)
+        hook(ctx, 2, A0, o0, A1, o1, A2, o2, A2, o2, A2, o2)
         C, c0, c_step = H, ho, LANES
         A0, A1, A2 = A2, A0, A1
         o0, o1, o2 = o2, o0, o1
@@ -343,7 +340,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
             lanes_muladd(H, o, A1, o1 + post, A0, o0 + pre, C, c0 + k * c_step)
-        hook(ctx, A0, o0, A1, o1)
+        hook(ctx, 1, A0, o0, A1, o1, A1, o1, A1, o1, A1, o1)
         A0, o0, i0 = A1, o1, i1
     # where _think_block leaves the final states: X (T even) or Y (T odd)
     if i0 != T % 2:
