@@ -189,6 +189,12 @@ def update_block_for(kernel, n_theta: int):
     so the per-lane loop is straight-line code, not a call per (edge, lane)."""
     inlined = numba().njit(inline="always", error_model="numpy")(kernel.py_func)
     lane_row = _lane_row(n_theta)
+    # Where LLVM knows the lane count, it vectorises the lanes loop and then unrolls it, and
+    # hoists each lane's parameters, converted, out of the loop over the edges (abcd 8%,
+    # modulated 11%, w_max 6% faster evaluations). Where it does not, it reloads them for
+    # every edge, which is faster for many parameters (morphogen_signed's nine, 4%): they
+    # no longer fit in registers.
+    known_lanes = n_theta <= 5
 
     @numba().njit(inline="always", error_model="numpy")
     def update_at(
@@ -232,7 +238,8 @@ def update_block_for(kernel, n_theta: int):
         l_upd = upd[q0 : q0 + LANES]
         l_mr = mr[q0 : q0 + LANES]
         l_mn = mn[q0 : q0 + LANES]
-        lanes = l_upd.size  # LANES, unknown to LLVM: it vectorises the loop, not unrolls it
+        # the lane count: LANES (known to LLVM) or, for many parameters, l_upd.size (unknown)
+        lanes = LANES if known_lanes else l_upd.size
         for i in range(n_theta):  # the lanes' parameters, parameter-major
             for j in range(LANES):
                 lane_theta[i * LANES + j] = theta[q0 + j, i]
