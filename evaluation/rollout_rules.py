@@ -54,6 +54,7 @@ _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 
 
 SUM_A, SUM_B, SUM_Q = 1, 2, 4  # bits of ``sums``: which neuron sums a rule reads
+HOISTED_PARAMETERS = 5  # a general update hoists up to this many parameters (update_block_for)
 
 
 @njit(cache=True, error_model="numpy", fastmath=False)
@@ -194,7 +195,7 @@ def update_block_for(kernel, n_theta: int):
     # modulated 11%, w_max 6% faster evaluations). Where it does not, it reloads them for
     # every edge, which is faster for many parameters (morphogen_signed's nine, 4%): they
     # no longer fit in registers.
-    known_lanes = n_theta <= 5
+    known_lanes = n_theta <= HOISTED_PARAMETERS
 
     @numba().njit(inline="always", error_model="numpy")
     def update_at(
@@ -222,10 +223,11 @@ def update_block_for(kernel, n_theta: int):
     ):
         """The rule on every (edge, lane) of block b, lanes innermost, then the per-lane
         sum of |delta| over edges in plan order. No two of its arrays may overlap (it is
-        compiled ``noalias``, see ``_noalias_compiler``). Written as ``rollout._update_block`` so
-        that LLVM vectorises it: block views indexed by loop counters, a lane count it
-        does not know, the OFF->ON mask as bit selects; the clip is a select (w_max = inf
-        never clips)."""
+        compiled ``noalias``, see ``_noalias_compiler``). Written as
+        ``rollout._update_block`` so that LLVM vectorises it: block views indexed by loop
+        counters, the OFF->ON mask as bit selects; the clip is a select (w_max = inf
+        never clips). The lane count is ``LANES`` for rules of up to
+        ``HOISTED_PARAMETERS`` parameters (see above), else one LLVM does not know."""
         q0 = b * LANES
         m = n_edges * LANES
         p_block = P[eo : eo + m]
