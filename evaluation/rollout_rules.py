@@ -31,7 +31,7 @@ from .controller import (
     lanes_muladd_guarded,
     lanes_row_flags,
 )
-from .controller.intrinsics import _LANE_SHIFT, SLOW_SUBNORMALS, fma_f32
+from .controller.intrinsics import _LANE_SHIFT, SLOW_SUBNORMALS
 from .rollout import (
     _ALL_ON,
     DW1,
@@ -46,8 +46,6 @@ from .rollout import (
 )
 
 F32 = np.float32
-_NEG_ZERO = F32(-0.0)
-_ONE = F32(1.0)
 _JIT = {"error_model": "numpy"}  # a function argument: nothing to cache on disk
 
 # fmt: off
@@ -60,46 +58,46 @@ HOISTED_PARAMETERS = 5  # a general update hoists up to this many parameters (up
 @njit(cache=True, error_model="numpy", fastmath=False)
 def _neuron_sums(X, xo, Y, yo, m, SA, SB, SQ, so, sums):
     """SA += X, SB += Y, SQ += round(Y * Y) over m entries (X's from xo, Y's from yo, the
-    sums' from so), each only if its bit is in ``sums`` (float32; each written as an fma:
-    a * 1 + c = round(a + c), a * a + -0 = round(a * a), the same bits and fast on
+    sums' from so), each only if its bit is in ``sums`` (float32; each add and product
+    written as an fma, ``plasticity.rules._add`` / ``_mul``: the same bits, and fast on
     subnormal operands)."""
     x = X[xo : xo + m]
     y = Y[yo : yo + m]
     if sums & SUM_A:
         a = SA[so : so + m]
         for i in range(m):
-            a[i] = fma_f32(x[i], _ONE, a[i])
+            a[i] = _add(x[i], a[i])
     if sums & SUM_B:
         bb = SB[so : so + m]
         for i in range(m):
-            bb[i] = fma_f32(y[i], _ONE, bb[i])
+            bb[i] = _add(y[i], bb[i])
     if sums & SUM_Q:
         q = SQ[so : so + m]
         for i in range(m):
-            q[i] = fma_f32(fma_f32(y[i], y[i], _NEG_ZERO), _ONE, q[i])
+            q[i] = _add(_mul(y[i], y[i]), q[i])
 
 
 @njit(cache=True, error_model="numpy", fastmath=False)
 def _neuron_sums4(S0, o0, S1, o1, S2, o2, S3, o3, S4, o4, m, SA, SB, SQ, so, sums):
     """``_neuron_sums`` of the four iterations S0 -> S1 -> .. -> S4 in one pass: each sum
-    loaded and stored once, not four times, its four adds in the iterations' order (the
-    same bits; CartPole evaluations 4-5% faster under abcd, 3% under oja)."""
+    loaded and stored once, not four times, its four adds in the iterations' order and
+    with ``_neuron_sums``' operands (the same bits; CartPole evaluations 4-5% faster under
+    abcd, 3% under oja)."""
     x0, x1, x2 = S0[o0 : o0 + m], S1[o1 : o1 + m], S2[o2 : o2 + m]
     x3, x4 = S3[o3 : o3 + m], S4[o4 : o4 + m]
     if sums & SUM_A:
         a = SA[so : so + m]
         for i in range(m):
-            a[i] = _add(_add(_add(_add(a[i], x0[i]), x1[i]), x2[i]), x3[i])
+            a[i] = _add(x3[i], _add(x2[i], _add(x1[i], _add(x0[i], a[i]))))
     if sums & SUM_B:
         bb = SB[so : so + m]
         for i in range(m):
-            bb[i] = _add(_add(_add(_add(bb[i], x1[i]), x2[i]), x3[i]), x4[i])
+            bb[i] = _add(x4[i], _add(x3[i], _add(x2[i], _add(x1[i], bb[i]))))
     if sums & SUM_Q:
         q = SQ[so : so + m]
         for i in range(m):
-            q1 = _add(q[i], _mul(x1[i], x1[i]))
-            q2 = _add(q1, _mul(x2[i], x2[i]))
-            q[i] = _add(_add(q2, _mul(x3[i], x3[i])), _mul(x4[i], x4[i]))
+            q2 = _add(_mul(x2[i], x2[i]), _add(_mul(x1[i], x1[i]), q[i]))
+            q[i] = _add(_mul(x4[i], x4[i]), _add(_mul(x3[i], x3[i]), q2))
 
 
 @njit(inline="always", error_model="numpy")
