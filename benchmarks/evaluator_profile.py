@@ -19,6 +19,14 @@ so the parts are estimates; they sum to the measured total by construction of th
 unless they overshoot it (printed: then "the rest" is 0 and the parts are too large).
 The roofline line: the edge multiply-adds the sums do (E x T x episode steps) per second,
 overall and inside the sums alone, against the core's float32 FMA peak.
+
+And what subnormal results cost (``subnormal_cost``), which the parts above, timed on
+recorded states, see only in part: the same ``evaluate`` call timed with the core's
+flush-to-zero and denormals-are-zero modes set (MXCSR FTZ | DAZ) against the default,
+alternately, per environment step. A float32 product whose result underflows costs a
+Zen 5 core about 2.5x a normal one, in every lane of its vector if one lane underflows;
+flushed, it costs nothing extra. Those modes change the results (an underflow becomes 0,
+so the episodes differ), which is why they are used here for the timing only and per step.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ import time
 
 import numba
 import numpy as np
+from llvmlite import ir
 from morphoplast.envs.twin_base import env_act, env_observe, env_reward
 from morphoplast.evaluation.controller import (
     LANES,
@@ -39,6 +48,9 @@ from morphoplast.evaluation.controller import (
 )
 from morphoplast.evaluation.evaluator import evaluate
 from morphoplast.evaluation.rollout import _think_block, _update_block
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 F32 = np.float32
 
@@ -105,6 +117,57 @@ def _time_physics(code, states0, obs0, params, low, high, outputs, steps):
         if done:
             state[:] = states0[0]
     return total
+
+
+@intrinsic
+def _swap_mxcsr(typingctx, value):
+    """MXCSR <- value (the SSE / AVX control and status word); the old value."""
+
+    def codegen(context, builder, signature, args):
+        slot = cgutils.alloca_once(builder, ir.IntType(32))
+        pointer = builder.bitcast(slot, ir.IntType(8).as_pointer())
+        fnty = ir.FunctionType(ir.VoidType(), [pointer.type])
+        store = cgutils.get_or_insert_function(builder.module, fnty, "llvm.x86.sse.stmxcsr")
+        load = cgutils.get_or_insert_function(builder.module, fnty, "llvm.x86.sse.ldmxcsr")
+        builder.call(store, [pointer])
+        old = builder.load(slot)
+        builder.store(args[0], slot)
+        builder.call(load, [pointer])
+        return old
+
+    return types.uint32(types.uint32), codegen
+
+
+@numba.njit
+def swap_mxcsr(value):
+    return _swap_mxcsr(value)
+
+
+_FTZ_DAZ = 0x8040  # MXCSR's flush-to-zero (bit 15) and denormals-are-zero (bit 6) modes
+
+
+def subnormal_cost(net, episodes, points, rounds: int = 5) -> float:
+    """The share of ``evaluate``'s CPU time per environment step that the flush-to-zero
+    and denormals-are-zero modes save (see the module's notes): best of ``rounds``
+    alternating calls each way. 0 on a CPU without MXCSR (not x86-64)."""
+    import platform
+
+    if platform.machine() not in ("x86_64", "AMD64"):
+        return 0.0
+    default = int(swap_mxcsr(np.uint32(0)))
+    swap_mxcsr(np.uint32(default))
+    per_step = {False: np.inf, True: np.inf}
+    for _ in range(rounds):
+        for flushed in (False, True):
+            swap_mxcsr(np.uint32(default | _FTZ_DAZ if flushed else default))
+            try:
+                t0 = time.process_time()
+                ev = evaluate(net, episodes, points)
+                seconds = time.process_time() - t0
+            finally:
+                swap_mxcsr(np.uint32(default))
+            per_step[flushed] = min(per_step[flushed], seconds / float(np.nansum(ev.lengths)))
+    return max(0.0, 1.0 - per_step[True] / per_step[False])
 
 
 def _cpu(fn, *args, reps_arg: int) -> float:
@@ -236,6 +299,7 @@ def breakdown(net, episodes, points) -> dict:
     return {
         "total": total,
         "parts": parts,
+        "subnormal_cost": subnormal_cost(net, episodes, points),
         "edge_macs_per_s": macs / total,
         "edge_macs_per_s_in_sums": e * LANES / max(iteration - tanh, 1e-12),
     }
@@ -250,6 +314,8 @@ def print_breakdown(result: dict, peak: float) -> None:
     if explained > total * 1.02:  # "the rest" is then 0: say how far off the estimates are
         print(f"    (the parts, each timed alone on recorded states, add up to "
               f"{explained / total:.0%} of the measured total)")  # fmt: skip
+    print(f"    {'subnormal results (of all)':<28} {result['subnormal_cost']:6.1%}  (saved "
+          f"per step with flush-to-zero: what the core's underflow penalty costs)")  # fmt: skip
     print(
         f"  roofline: {result['edge_macs_per_s'] / 1e9:.2f} G edge multiply-adds/s overall "
         f"({result['edge_macs_per_s'] / peak:.1%} of the {peak / 1e9:.0f} G/s FMA peak); "
