@@ -29,7 +29,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 KERNEL_PACKAGES = ("development", "envs", "evaluation", "plasticity")
 KERNEL_MODULES = ("_jit.py", "aot_build.py")  # how kernels are compiled and built ahead of time
-SETTINGS = ("MORPHOPLAST_SLOW_SUBNORMALS",)  # environment that changes the compiled code
+# environment that changes the compiled code
+SETTINGS = ("MORPHOPLAST_SLOW_SUBNORMALS", "MORPHOPLAST_AVX512")
 BASE_ENV = "MORPHOPLAST_NUMBA_CACHE_BASE"  # set once, inherited by child processes
 PREFIX = "morphoplast-numba-"
 KEEP_SECONDS = 24 * 3600  # other digests' directories unused for longer are deleted

@@ -111,9 +111,26 @@ def _subnormals_are_slow() -> bool:
     return True
 
 
-# A compile-time constant of the kernels; numba's cache keys its entries on the CPU model,
+def _has_avx512() -> bool:
+    """Does this CPU have AVX-512F (its compress and expand instructions, which
+    ``tanh.tanh_rows`` packs the lanes of many rows with)? ``MORPHOPLAST_AVX512=0`` turns
+    their use off (the same bits either way)."""
+    if os.environ.get("MORPHOPLAST_AVX512") == "0":
+        return False
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return "avx512f" in line.split()
+    except OSError:
+        pass
+    return False
+
+
+# Compile-time constants of the kernels; numba's cache keys its entries on the CPU model,
 # so a cache built on one kind of CPU is not reused on the other.
 SLOW_SUBNORMALS = _subnormals_are_slow()
+HAS_AVX512 = _has_avx512()
 _VF = ir.VectorType(ir.FloatType(), LANES)
 _VI = ir.VectorType(ir.IntType(32), LANES)
 _VD = ir.VectorType(ir.DoubleType(), LANES)
@@ -157,25 +174,35 @@ def _lane_ptr(context, builder, aryty, ary, offset):
     return builder.bitcast(builder.gep(data, [offset]), _VF.as_pointer())
 
 
-@intrinsic
-def stack_words(typingctx, size):
-    """An int64 array of ``size`` (a compile-time constant) on the calling kernel's stack:
-    scratch that costs no allocation and no reference counting. It lives as long as the
-    kernel's frame, so it must not leave the kernel (nor an inlined function's caller)."""
-    if not isinstance(size, types.IntegerLiteral):
-        raise errors.TypingError("stack_words takes a literal size")
-    n = size.literal_value
-    array_type = types.Array(types.int64, 1, "C")
+def _stack_array(name: str, dtype_name: str, bits: int):
+    """``name(size)``: a 1-D array of ``size`` (a compile-time constant) ``dtype_name``
+    items on the calling kernel's stack: scratch that costs no allocation and no reference
+    counting. It lives as long as the kernel's frame, so it must not leave the kernel (nor
+    an inlined function's caller)."""
 
-    def codegen(context, builder, signature, args):
-        from numba.np.arrayobj import populate_array
+    def stack_array(typingctx, size):
+        if not isinstance(size, types.IntegerLiteral):
+            raise errors.TypingError(f"{name} takes a literal size")
+        n = size.literal_value
+        array_type = types.Array(getattr(types, dtype_name), 1, "C")
 
-        data = cgutils.alloca_once(builder, ir.IntType(64), size=n)  # in the entry block
-        ary = context.make_array(array_type)(context, builder)
-        intp = context.get_value_type(types.intp)
-        populate_array(ary, data=data, shape=[ir.Constant(intp, n)],
-                       strides=[ir.Constant(intp, 8)], itemsize=ir.Constant(intp, 8),
-                       meminfo=None)  # fmt: skip
-        return ary._getvalue()
+        def codegen(context, builder, signature, args):
+            from numba.np.arrayobj import populate_array
 
-    return array_type(size), codegen
+            item = ir.IntType(bits) if dtype_name.startswith("int") else ir.FloatType()
+            data = cgutils.alloca_once(builder, item, size=n)  # in the entry block
+            ary = context.make_array(array_type)(context, builder)
+            intp = context.get_value_type(types.intp)
+            itemsize = ir.Constant(intp, bits // 8)
+            populate_array(ary, data=data, shape=[ir.Constant(intp, n)], strides=[itemsize],
+                           itemsize=itemsize, meminfo=None)  # fmt: skip
+            return ary._getvalue()
+
+        return array_type(size), codegen
+
+    stack_array.__name__ = stack_array.__qualname__ = name
+    return intrinsic(stack_array)
+
+
+stack_words = _stack_array("stack_words", "int64", 64)  # int64 scratch on the stack
+stack_floats = _stack_array("stack_floats", "float32", 32)  # float32 scratch on the stack

@@ -18,6 +18,7 @@ from .intrinsics import (
     _VF,
     _VI,
     F32,
+    HAS_AVX512,
     LANES,
     SLOW_SUBNORMALS,
     _bits_f32,
@@ -32,10 +33,12 @@ from .intrinsics import (
     _vfabs,
     _vfma,
     _vi,
+    stack_floats,
     stack_words,
 )
 
 types = lazy_module("numba.core.types")
+cgutils = lazy_module("numba.core.cgutils")
 
 # --------------------------------------------------------------------------
 # tanh: float32(glibc tanh(float64(x))), exact and fast
@@ -387,6 +390,96 @@ lanes_tanh_mid_lanes = _range_pass_intrinsic(
 )
 
 
+# Where the CPU can compress and expand vectors (AVX-512), the float64 range's arithmetic
+# runs on packed lanes: a row of the float64 range has 3.5-9 such lanes on average in
+# plastic Acrobot episodes, and the arithmetic of a row costs the same for 1 lane as for
+# 16 (about 80 cycles on Zen 5). So its rows' lanes are packed, row after row, into
+# consecutive floats (``lanes_pack_row``), computed 16 at a time
+# (``lanes_tanh_mid_packed``: each lane the same arithmetic as in its row), and put back
+# (``lanes_unpack_row``): the same bits.
+
+
+def _avx512_lane_op(name):
+    """The AVX-512 lane permutation ``llvm.x86.avx512.mask.<name>.v16f32`` (compress or
+    expand: (source, passthrough, lane mask) -> vector)."""
+
+    def call(b, source, passthrough, mask):
+        fnty = ir.FunctionType(_VF, [_VF, _VF, mask.type])
+        fn = cgutils.get_or_insert_function(b.module, fnty, f"llvm.x86.avx512.mask.{name}.v16f32")
+        return b.call(fn, [source, passthrough, mask])
+
+    return call
+
+
+def _popcount(b, word):
+    fn = cgutils.get_or_insert_function(
+        b.module, ir.FunctionType(word.type, [word.type]), f"llvm.ctpop.i{word.type.width}"
+    )
+    return b.call(fn, [word])
+
+
+@intrinsic
+def lanes_pack_row(typingctx, a, offset, lanes, packed, at):
+    """packed[at : at + LANES] = a[offset : offset + LANES]'s lanes ``lanes`` (a lane mask
+    in an int64), compressed to the front (the floats after them are left undefined);
+    returns how many lanes that is. AVX-512 only (``HAS_AVX512``)."""
+    _check_lane_arrays(a, packed)
+
+    def codegen(context, builder, signature, args):
+        b = builder
+        a_, o_, lanes_, p_, at_ = args
+        x0 = b.load(_lane_ptr(context, b, signature.args[0], a_, o_), align=4)
+        mask = _lanes_mask(b, lanes_)
+        front = _avx512_lane_op("compress")(b, x0, ir.Constant(_VF, ir.Undefined), mask)
+        b.store(front, _lane_ptr(context, b, signature.args[3], p_, at_), align=4)
+        return _popcount(b, b.and_(lanes_, ir.Constant(lanes_.type, _LANE_BITS)))
+
+    return types.int64(a, types.intp, types.int64, packed, types.intp), codegen
+
+
+@intrinsic
+def lanes_unpack_row(typingctx, a, offset, lanes, packed, at):
+    """The inverse of ``lanes_pack_row``: a[offset : offset + LANES]'s lanes ``lanes`` take
+    packed[at], packed[at + 1], ... in order, the others keep their values; returns how
+    many lanes that is. AVX-512 only."""
+    _check_lane_arrays(a, packed)
+
+    def codegen(context, builder, signature, args):
+        b = builder
+        a_, o_, lanes_, p_, at_ = args
+        ptr = _lane_ptr(context, b, signature.args[0], a_, o_)
+        x0 = b.load(ptr, align=4)
+        front = b.load(_lane_ptr(context, b, signature.args[3], p_, at_), align=4)
+        b.store(_avx512_lane_op("expand")(b, front, x0, _lanes_mask(b, lanes_)), ptr, align=4)
+        return _popcount(b, b.and_(lanes_, ir.Constant(lanes_.type, _LANE_BITS)))
+
+    return types.int64(a, types.intp, types.int64, packed, types.intp), codegen
+
+
+@intrinsic
+def lanes_tanh_mid_packed(typingctx, a, offset, count):
+    """The float64 range's tanh (``_tanh_mid``) on the first ``count`` (1 .. LANES) lanes
+    of a[offset : offset + LANES], in place, as ``lanes_tanh_mid_lanes`` does on a row's
+    lanes: a suspect lane keeps its x and is returned (bit j: lane j)."""
+    _check_lane_arrays(a)
+
+    def codegen(context, builder, signature, args):
+        b = builder
+        ptr, x0, ax = _load_row(context, b, signature, args)
+        i32 = ir.IntType(32)
+        count = b.insert_element(ir.Constant(_VI, ir.Undefined), b.trunc(args[2], i32),
+                                 ir.Constant(i32, 0))  # fmt: skip
+        count = b.shuffle_vector(count, ir.Constant(_VI, ir.Undefined),
+                                 ir.Constant(_VI, [0] * LANES))  # fmt: skip
+        valid = b.icmp_signed("<", ir.Constant(_VI, list(range(LANES))), count)
+        y, suspect = _emit_tanh_mid(b, x0, ax)
+        suspect = b.and_(suspect, valid)
+        b.store(b.select(b.and_(valid, b.not_(suspect)), y, x0), ptr, align=4)
+        return _mask_word(b, suspect)
+
+    return types.int64(a, types.intp, types.int64), codegen
+
+
 def _emit_tanh_small(b, x0, small, zero_others=True):
     """(float32 results, suspect mask) of ``_tanh_small`` on the lanes ``small``; the
     others compute on 0 (subnormal-free; their results are not used), or, without
@@ -521,6 +614,23 @@ def _finish_lanes(a, offset, mask):
 
 
 _TANH_CHUNK = 256  # rows per round of tanh_rows' passes (16 KiB of states: in the L1 cache)
+_PACKED_FLOATS = (_TANH_CHUNK + 1) * LANES  # a round's lanes, and one row written past them
+
+
+@njit(inline="always", **_JIT)
+def _tanh_mid_packed(Y, mid, n_mid, packed):
+    """The float64 range's tanh of the lanes listed in ``mid[:n_mid]`` (words (offset <<
+    LANES) | lanes, as tanh_rows lists them), packed 16 to a pass through ``packed``."""
+    n = 0
+    for j in range(n_mid):
+        n += lanes_pack_row(Y, mid[j] >> LANES, mid[j] & _LANE_BITS, packed, n)
+    for at in range(0, n, LANES):
+        suspects = lanes_tanh_mid_packed(packed, at, min(LANES, n - at))
+        if suspects:
+            _finish_lanes(packed, at, suspects)
+    n = 0
+    for j in range(n_mid):
+        n += lanes_unpack_row(Y, mid[j] >> LANES, mid[j] & _LANE_BITS, packed, n)
 
 
 @njit(inline="always", **_JIT)
@@ -529,10 +639,12 @@ def tanh_rows(Y, yo, listed, count):
     with ``listed`` None at yo + i LANES. The same bits as ``lanes_tanh`` row by row, by
     ranges (see the notes above ``lanes_tanh_settle``): per round of rows, a pass settles
     the lanes that need no arithmetic and lists, without a branch, the rows that have lanes
-    of the float32 or the float64 range; then each range's arithmetic runs on its list. The
+    of the float32 or the float64 range; then each range's arithmetic runs on its list (the
+    float64 range's on its lanes packed 16 to a pass, where the CPU has AVX-512). The
     magnitude flags are not computed (only ``SLOW_SUBNORMALS`` kernels read them)."""
     small = stack_words(_TANH_CHUNK)  # (offset << LANES) | lanes, one word per listed row
     mid = stack_words(_TANH_CHUNK)
+    packed = stack_floats(_PACKED_FLOATS)  # the float64 range's lanes, packed
     for start in range(0, count, _TANH_CHUNK):
         n_small = n_mid = 0
         for i in range(start, min(start + _TANH_CHUNK, count)):
@@ -549,11 +661,14 @@ def tanh_rows(Y, yo, listed, count):
             suspects = lanes_tanh_small_lanes(Y, o, small[j] & _LANE_BITS)
             if suspects:
                 _finish_lanes(Y, o, suspects)
-        for j in range(n_mid):
-            o = mid[j] >> LANES
-            suspects = lanes_tanh_mid_lanes(Y, o, mid[j] & _LANE_BITS)
-            if suspects:
-                _finish_lanes(Y, o, suspects)
+        if HAS_AVX512:  # the rows' lanes packed, 16 to a pass (see lanes_pack_row)
+            _tanh_mid_packed(Y, mid, n_mid, packed)
+        else:
+            for j in range(n_mid):
+                o = mid[j] >> LANES
+                suspects = lanes_tanh_mid_lanes(Y, o, mid[j] & _LANE_BITS)
+                if suspects:
+                    _finish_lanes(Y, o, suspects)
 
 
 @njit(**_JIT)
