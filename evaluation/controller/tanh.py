@@ -393,7 +393,7 @@ lanes_tanh_mid_lanes = _range_pass_intrinsic(
 # Where the CPU can compress and expand vectors (AVX-512), the float64 range's arithmetic
 # runs on packed lanes: a row of the float64 range has 3.5-9 such lanes on average in
 # plastic Acrobot episodes, and the arithmetic of a row costs the same for 1 lane as for
-# 16 (about 80 cycles on Zen 5). So its rows' lanes are packed, row after row, into
+# 16 (about 50 cycles on Zen 5). So its rows' lanes are packed, row after row, into
 # consecutive floats (``lanes_pack_row``), computed 16 at a time
 # (``lanes_tanh_mid_packed``: each lane the same arithmetic as in its row), and put back
 # (``lanes_unpack_row``): the same bits.
@@ -421,7 +421,7 @@ def _popcount(b, word):
 @intrinsic
 def lanes_pack_row(typingctx, a, offset, lanes, packed, at):
     """packed[at : at + LANES] = a[offset : offset + LANES]'s lanes ``lanes`` (a lane mask
-    in an int64), compressed to the front (the floats after them are left undefined);
+    in an int64), compressed to the front, then +0 (which the next row's lanes overwrite);
     returns how many lanes that is. AVX-512 only (``HAS_AVX512``)."""
     _check_lane_arrays(a, packed)
 
@@ -430,7 +430,7 @@ def lanes_pack_row(typingctx, a, offset, lanes, packed, at):
         a_, o_, lanes_, p_, at_ = args
         x0 = b.load(_lane_ptr(context, b, signature.args[0], a_, o_), align=4)
         mask = _lanes_mask(b, lanes_)
-        front = _avx512_lane_op("compress")(b, x0, ir.Constant(_VF, ir.Undefined), mask)
+        front = _avx512_lane_op("compress")(b, x0, _vf(0.0), mask)  # the rest: +0
         b.store(front, _lane_ptr(context, b, signature.args[3], p_, at_), align=4)
         return _popcount(b, b.and_(lanes_, ir.Constant(lanes_.type, _LANE_BITS)))
 
