@@ -394,9 +394,9 @@ lanes_tanh_mid_lanes = _range_pass_intrinsic(
 # runs on packed lanes: a row of the float64 range has 3.5-9 such lanes on average in
 # plastic Acrobot episodes, and the arithmetic of a row costs the same for 1 lane as for
 # 16 (about 50 cycles on Zen 5). So its rows' lanes are packed, row after row, into
-# consecutive floats (``lanes_pack_row``), computed 16 at a time
-# (``lanes_tanh_mid_packed``: each lane the same arithmetic as in its row), and put back
-# (``lanes_unpack_row``): the same bits.
+# consecutive floats (``lanes_pack_row``), computed 16 at a time by the range's pass
+# (each lane the same arithmetic as in its row), and put back (``lanes_unpack_row``): the
+# same bits.
 
 
 def _avx512_lane_op(name):
@@ -454,30 +454,6 @@ def lanes_unpack_row(typingctx, a, offset, lanes, packed, at):
         return _popcount(b, b.and_(lanes_, ir.Constant(lanes_.type, _LANE_BITS)))
 
     return types.int64(a, types.intp, types.int64, packed, types.intp), codegen
-
-
-@intrinsic
-def lanes_tanh_mid_packed(typingctx, a, offset, count):
-    """The float64 range's tanh (``_tanh_mid``) on the first ``count`` (1 .. LANES) lanes
-    of a[offset : offset + LANES], in place, as ``lanes_tanh_mid_lanes`` does on a row's
-    lanes: a suspect lane keeps its x and is returned (bit j: lane j)."""
-    _check_lane_arrays(a)
-
-    def codegen(context, builder, signature, args):
-        b = builder
-        ptr, x0, ax = _load_row(context, b, signature, args)
-        i32 = ir.IntType(32)
-        count = b.insert_element(ir.Constant(_VI, ir.Undefined), b.trunc(args[2], i32),
-                                 ir.Constant(i32, 0))  # fmt: skip
-        count = b.shuffle_vector(count, ir.Constant(_VI, ir.Undefined),
-                                 ir.Constant(_VI, [0] * LANES))  # fmt: skip
-        valid = b.icmp_signed("<", ir.Constant(_VI, list(range(LANES))), count)
-        y, suspect = _emit_tanh_mid(b, x0, ax)
-        suspect = b.and_(suspect, valid)
-        b.store(b.select(b.and_(valid, b.not_(suspect)), y, x0), ptr, align=4)
-        return _mask_word(b, suspect)
-
-    return types.int64(a, types.intp, types.int64), codegen
 
 
 def _emit_tanh_small(b, x0, small, zero_others=True):
@@ -624,8 +600,8 @@ def _tanh_mid_packed(Y, mid, n_mid, packed):
     n = 0
     for j in range(n_mid):
         n += lanes_pack_row(Y, mid[j] >> LANES, mid[j] & _LANE_BITS, packed, n)
-    for at in range(0, n, LANES):
-        suspects = lanes_tanh_mid_packed(packed, at, min(LANES, n - at))
+    for at in range(0, n, LANES):  # the pass's lanes: the first n - at
+        suspects = lanes_tanh_mid_lanes(packed, at, (1 << min(LANES, n - at)) - 1)
         if suspects:
             _finish_lanes(packed, at, suspects)
     n = 0
