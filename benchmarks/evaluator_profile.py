@@ -31,6 +31,7 @@ so the episodes differ), which is why they are used here for the timing only and
 
 from __future__ import annotations
 
+import platform
 import time
 
 import numba
@@ -144,17 +145,17 @@ def swap_mxcsr(value):
 
 
 _FTZ_DAZ = 0x8040  # MXCSR's flush-to-zero (bit 15) and denormals-are-zero (bit 6) modes
+_ALL_MASKED = 0x1F80  # MXCSR at power-on: every exception masked, round to nearest
 
 
 def subnormal_cost(net, episodes, points, rounds: int = 5) -> float:
     """The share of ``evaluate``'s CPU time per environment step that the flush-to-zero
     and denormals-are-zero modes save (see the module's notes): best of ``rounds``
     alternating calls each way. 0 on a CPU without MXCSR (not x86-64)."""
-    import platform
-
     if platform.machine() not in ("x86_64", "AMD64"):
         return 0.0
-    default = int(swap_mxcsr(np.uint32(0)))
+    # read it by a swap with every exception masked (0 would unmask them until the restore)
+    default = int(swap_mxcsr(np.uint32(_ALL_MASKED)))
     swap_mxcsr(np.uint32(default))
     per_step = {False: np.inf, True: np.inf}
     for _ in range(rounds):

@@ -90,6 +90,15 @@ LANES = 16  # lockstep width: one 512-bit register of float32
 _LANE_SHIFT = 4  # row offset -> row: offset >> _LANE_SHIFT
 
 
+def _cpuinfo(key: str) -> str | None:
+    """The first line of /proc/cpuinfo that starts with ``key``; None where there is none."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((line for line in f if line.startswith(key)), None)
+    except OSError:
+        return None
+
+
 def _subnormals_are_slow() -> bool:
     """Does a float32 product with subnormal operands or result cost a microcode assist
     (about 100 cycles) on this CPU? Intel cores: yes, so the kernels route products of
@@ -101,14 +110,8 @@ def _subnormals_are_slow() -> bool:
     forced = os.environ.get("MORPHOPLAST_SLOW_SUBNORMALS")
     if forced in ("0", "1"):
         return forced == "1"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("vendor_id"):
-                    return "AuthenticAMD" not in line
-    except OSError:
-        pass
-    return True
+    vendor = _cpuinfo("vendor_id")
+    return vendor is None or "AuthenticAMD" not in vendor
 
 
 def _has_avx512() -> bool:
@@ -117,14 +120,7 @@ def _has_avx512() -> bool:
     their use off (the same bits either way)."""
     if os.environ.get("MORPHOPLAST_AVX512") == "0":
         return False
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    return "avx512f" in line.split()
-    except OSError:
-        pass
-    return False
+    return "avx512f" in (_cpuinfo("flags") or "").split()
 
 
 # Compile-time constants of the kernels; numba's cache keys its entries on the CPU model,
@@ -174,7 +170,7 @@ def _lane_ptr(context, builder, aryty, ary, offset):
     return builder.bitcast(builder.gep(data, [offset]), _VF.as_pointer())
 
 
-def _stack_array(name: str, dtype_name: str, bits: int):
+def _stack_array(name: str, dtype_name: str):
     """``name(size)``: a 1-D array of ``size`` (a compile-time constant) ``dtype_name``
     items on the calling kernel's stack: scratch that costs no allocation and no reference
     counting. It lives as long as the kernel's frame, so it must not leave the kernel (nor
@@ -184,16 +180,17 @@ def _stack_array(name: str, dtype_name: str, bits: int):
         if not isinstance(size, types.IntegerLiteral):
             raise errors.TypingError(f"{name} takes a literal size")
         n = size.literal_value
-        array_type = types.Array(getattr(types, dtype_name), 1, "C")
+        dtype = getattr(types, dtype_name)
+        array_type = types.Array(dtype, 1, "C")
 
         def codegen(context, builder, signature, args):
             from numba.np.arrayobj import populate_array
 
-            item = ir.IntType(bits) if dtype_name.startswith("int") else ir.FloatType()
+            item = context.get_data_type(dtype)
             data = cgutils.alloca_once(builder, item, size=n)  # in the entry block
             ary = context.make_array(array_type)(context, builder)
             intp = context.get_value_type(types.intp)
-            itemsize = ir.Constant(intp, bits // 8)
+            itemsize = ir.Constant(intp, context.get_abi_sizeof(item))
             populate_array(ary, data=data, shape=[ir.Constant(intp, n)], strides=[itemsize],
                            itemsize=itemsize, meminfo=None)  # fmt: skip
             return ary._getvalue()
@@ -204,5 +201,5 @@ def _stack_array(name: str, dtype_name: str, bits: int):
     return intrinsic(stack_array)
 
 
-stack_words = _stack_array("stack_words", "int64", 64)  # int64 scratch on the stack
-stack_floats = _stack_array("stack_floats", "float32", 32)  # float32 scratch on the stack
+stack_words = _stack_array("stack_words", "int64")  # int64 scratch on the stack
+stack_floats = _stack_array("stack_floats", "float32")  # float32 scratch on the stack

@@ -399,16 +399,12 @@ lanes_tanh_mid_lanes = _range_pass_intrinsic(
 # same bits.
 
 
-def _avx512_lane_op(name):
+def _avx512_lane_op(b, name, source, passthrough, mask):
     """The AVX-512 lane permutation ``llvm.x86.avx512.mask.<name>.v16f32`` (compress or
-    expand: (source, passthrough, lane mask) -> vector)."""
-
-    def call(b, source, passthrough, mask):
-        fnty = ir.FunctionType(_VF, [_VF, _VF, mask.type])
-        fn = cgutils.get_or_insert_function(b.module, fnty, f"llvm.x86.avx512.mask.{name}.v16f32")
-        return b.call(fn, [source, passthrough, mask])
-
-    return call
+    expand) of ``source``, the lanes it leaves from ``passthrough``."""
+    fnty = ir.FunctionType(_VF, [_VF, _VF, mask.type])
+    fn = cgutils.get_or_insert_function(b.module, fnty, f"llvm.x86.avx512.mask.{name}.v16f32")
+    return b.call(fn, [source, passthrough, mask])
 
 
 def _popcount(b, word):
@@ -430,7 +426,7 @@ def lanes_pack_row(typingctx, a, offset, lanes, packed, at):
         a_, o_, lanes_, p_, at_ = args
         x0 = b.load(_lane_ptr(context, b, signature.args[0], a_, o_), align=4)
         mask = _lanes_mask(b, lanes_)
-        front = _avx512_lane_op("compress")(b, x0, _vf(0.0), mask)  # the rest: +0
+        front = _avx512_lane_op(b, "compress", x0, _vf(0.0), mask)  # the rest: +0
         b.store(front, _lane_ptr(context, b, signature.args[3], p_, at_), align=4)
         return _popcount(b, b.and_(lanes_, ir.Constant(lanes_.type, _LANE_BITS)))
 
@@ -450,7 +446,7 @@ def lanes_unpack_row(typingctx, a, offset, lanes, packed, at):
         ptr = _lane_ptr(context, b, signature.args[0], a_, o_)
         x0 = b.load(ptr, align=4)
         front = b.load(_lane_ptr(context, b, signature.args[3], p_, at_), align=4)
-        b.store(_avx512_lane_op("expand")(b, front, x0, _lanes_mask(b, lanes_)), ptr, align=4)
+        b.store(_avx512_lane_op(b, "expand", front, x0, _lanes_mask(b, lanes_)), ptr, align=4)
         return _popcount(b, b.and_(lanes_, ir.Constant(lanes_.type, _LANE_BITS)))
 
     return types.int64(a, types.intp, types.int64, packed, types.intp), codegen
