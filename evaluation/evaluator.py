@@ -7,8 +7,10 @@ grid point). Backends: ``"compiled"`` (default) runs the lockstep kernel of
 :mod:`.rollout`; ``"scalar"`` its plain one-episode-at-a-time twin, which tests compare it
 with; ``"gym"`` the same episodes on the real gymnasium environments with the plain NumPy
 controller (the oracle; slow); ``"fast"``, opt-in, the lockstep kernel on the fast form
-of :mod:`.controller.fast` (faster on CartPole, not the reference's bits). A task without
-a numba twin (LunarLander) always runs on the gymnasium path.
+of :mod:`.controller.fast` (faster on CartPole, not the reference's bits; on the networks
+whose reference sum is sequential, the Acrobot ones, the exact kernels, which are faster
+there: ``fast_form``). A task without a numba twin (LunarLander) always runs on the
+gymnasium path.
 """
 
 from __future__ import annotations
@@ -33,7 +35,14 @@ from ..plasticity.rules import (
     runnable_rule,
 )
 from . import rollout as R
-from .controller import prepare_fast, prepare_lanes, prepare_matvec, restrict_plan, rows_reaching
+from .controller import (
+    prepare_fast,
+    prepare_lanes,
+    prepare_matvec,
+    restrict_plan,
+    rows_reaching,
+    uses_sequential_sum,
+)
 
 DEFAULT_SEEDS = tuple(range(42, 62))
 
@@ -449,8 +458,21 @@ def _run_scalar(net, episodes, etas, decays, protocols, plastic, rows=None):
     return _run_compiled(net, episodes, etas, decays, protocols, plastic, "scalar", rows)
 
 
+def fast_form(net: Network) -> str:
+    """The form the fast backend runs ``net`` on: "fast" (``controller.fast``), or "lanes",
+    the exact kernels, where the reference's sum is already sequential (N >= 256 and
+    E < 16 N, ``uses_sequential_sum``: the Acrobot networks). There the exact kernels sum
+    row by row as the fast form does, and they are faster than it (their tanh by ranges
+    is cheap on the rows tiny or saturated in every lane, their Hebbian trace is grouped
+    four iterations at a time; measured: benchmarks/bench_fast.py), so the fast backend
+    gives the exact bits there. The fast form pays where the exact one emulates
+    OpenBLAS's ``sgemv_t`` (its reduction trees and chains kept apart)."""
+    return "lanes" if uses_sequential_sum(net.n_neurons, net.n_edges) else "fast"
+
+
 def _run_fast(net, episodes, etas, decays, protocols, plastic, rows=None):
-    return _run_compiled(net, episodes, etas, decays, protocols, plastic, "fast", rows)
+    form = fast_form(net)
+    return _run_compiled(net, episodes, etas, decays, protocols, plastic, form, rows)
 
 
 def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
@@ -473,5 +495,6 @@ def _run_gym(net, episodes, etas, decays, protocols, plastic) -> np.ndarray:
 # "compiled": the lockstep kernel; "scalar": the plain one-episode-at-a-time kernel it is
 # tested against; "gym": real gymnasium environments and the NumPy controller (the oracle);
 # "fast": opt-in, the lockstep kernel on the fast form (``controller.fast``): faster, not
-# the reference's bits (its agreement with "compiled": benchmarks/bench_fast.py)
+# the reference's bits (its agreement with "compiled": benchmarks/bench_fast.py), or on
+# the exact one where that is faster (``fast_form``)
 BACKENDS = {"compiled": _run_compiled, "scalar": _run_scalar, "gym": _run_gym, "fast": _run_fast}

@@ -16,7 +16,7 @@ from morphoplast.evaluation.controller import (
     tanh_fast,
 )
 from morphoplast.evaluation.controller.fast import fast_iteration_numpy
-from morphoplast.evaluation.evaluator import Episodes, Points, evaluate
+from morphoplast.evaluation.evaluator import Episodes, Points, evaluate, fast_form
 from morphoplast.evo.fitness import FitnessTask
 from numba import njit
 
@@ -128,35 +128,54 @@ def test_fast_plastic_episodes_agree_with_the_reference():
     assert same / total >= 0.995
 
 
-@pytest.mark.parametrize(
-    "name, task, dims, floor",
-    [
-        ("cartpole_networks", "cartpole", (4, 2), 0.999),
-        ("acrobot_networks", "acrobot", (6, 3), 0.99),
-    ],
-)
-def test_fast_frozen_episodes_agree_with_the_reference(name, task, dims, floor):
-    """Measured: CartPole 99.99% of the 400 x 20 published frozen episodes (one episode
-    differs), Acrobot all of them."""
+def test_fast_frozen_episodes_agree_with_the_reference():
+    """Measured: 99.99% of the 400 x 20 published frozen CartPole episodes (one episode
+    differs)."""
     total = same = 0
-    for r in load_golden(name):
+    for r in load_golden("cartpole_networks"):
         if not r.get("pool_rewards"):
             continue
-        net = Network.from_record(r, *dims)
-        ev = evaluate(net, Episodes(task, seeds=r["pool_eval_seeds"]), Points.one(), "fast")
+        net = Network.from_record(r, 4, 2)
+        assert fast_form(net) == "fast"
+        ev = evaluate(net, Episodes("cartpole", seeds=r["pool_eval_seeds"]), Points.one(), "fast")
         total += len(r["pool_rewards"])
         same += int((ev.rewards[0] == np.array(r["pool_rewards"])).sum())
-    assert total > 0
-    assert same / total >= floor
+    assert total == 400 * 20
+    assert same / total >= 0.999
+
+
+def test_fast_backend_is_the_exact_one_where_the_reference_sums_sequentially():
+    """Every published Acrobot network has N >= 256 and E < 16 N (the reference's
+    sequential sum): there the fast backend runs the exact kernels, so every statistic of
+    every episode, frozen, plastic and OFF->ON, |dw| sums included, has the exact bits."""
+    records = load_golden("acrobot_networks")
+    nets = [Network.from_record(r, 6, 3) for r in records]
+    assert all(fast_form(net) == "lanes" for net in nets)
+    points = Points([0.0, -0.01, 0.05, 0.05], [0.0, 0.01, 0.0, 0.01], [0, 0, 0, 1])
+    episodes = Episodes("acrobot", seeds=tuple(range(42, 58)))
+    for net in nets[::25]:
+        exact = evaluate(net, episodes, points)
+        fast = evaluate(net, episodes, points, "fast")
+        for field in ("rewards", "lengths", "phase1_rewards", "dw1_sum", "dw2_sum"):
+            want, got = getattr(exact, field), getattr(fast, field)
+            assert np.array_equal(want, got, equal_nan=True), field
+        assert (fast.dw1_sum[1:3] > 0).all()
+
+
+def _reaches_not_all(net):
+    return not rows_reaching(net.n_neurons, net.post, net.pre, net.outputs).all()
 
 
 def test_fast_rewards_only_runs_the_same_episodes():
     """weight_changes=False drops the neurons that reach no output: in the fast form too
     every reward and length keeps its bits."""
-    r = next(r for r in load_golden("acrobot_networks") if r["stratum"] == "perfect")
-    net = Network.from_record(r, 6, 3)
-    assert not rows_reaching(net.n_neurons, net.post, net.pre, net.outputs).all()
-    episodes = Episodes("acrobot", seeds=tuple(range(42, 50)))
+    net = next(
+        net
+        for net in (Network.from_record(r, 4, 2) for r in load_golden("cartpole_networks"))
+        if net.n_neurons == 100 and _reaches_not_all(net)
+    )
+    assert fast_form(net) == "fast"
+    episodes = Episodes("cartpole", seeds=tuple(range(42, 50)))
     points = Points.grid([0.0, -0.01, 0.05], [0.0, 0.01])
     full = evaluate(net, episodes, points, "fast")
     lean = evaluate(net, episodes, points, "fast", weight_changes=False)

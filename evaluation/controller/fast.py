@@ -18,6 +18,9 @@ episode part from the exact one. ``benchmarks/bench_fast.py`` measures how often
 rewards agree; tests/test_fast_backend.py holds the agreement to a floor on published
 networks. The layout is the lockstep form's (rows of ``LANES`` floats, lane = episode), so
 the rollout kernels (rollout.py) run either with the same bookkeeping, physics and rule.
+The evaluator runs this form where the exact one emulates OpenBLAS's ``sgemv_t``; where
+the reference's sum is sequential (the Acrobot networks), the exact kernels are faster
+than it and the fast backend runs them (``evaluator.fast_form``).
 
     prog = prepare_fast(n, post, pre)           # Python, once per network
     w = weight[prog.edge_order]                 # weights in program order
