@@ -470,6 +470,23 @@ def fast_form(net: Network) -> str:
     return "lanes" if uses_sequential_sum(net.n_neurons, net.n_edges) else "fast"
 
 
+# The fast backend's revision, bumped whenever its results change (they are not the
+# reference's bits, so nothing else pins them): a fast sweep's settings and a fast campaign
+# run's parameters carry it (``backend_identity``), so one resumed across such a change is
+# refused as another dataset or run instead of mixing old and new results.
+# 1: the fast form everywhere (until December 25, 2026); 2: ``fast_form``.
+FAST_REVISION = 2
+
+
+def backend_identity(backend: str) -> dict:
+    """What a sweep's settings or a campaign run's parameters record of ``backend``:
+    nothing for the default (so existing fingerprints and run contexts stay theirs),
+    else its name, and for the fast backend its revision."""
+    if backend == "compiled":
+        return {}
+    return {"backend": backend} | ({"fast_revision": FAST_REVISION} if backend == "fast" else {})
+
+
 def _run_fast(net, episodes, etas, decays, protocols, plastic, rows=None):
     form = fast_form(net)
     return _run_compiled(net, episodes, etas, decays, protocols, plastic, form, rows)

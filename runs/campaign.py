@@ -19,6 +19,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from ..envs.tasks import task_spec
+from ..evaluation.evaluator import backend_identity
 from ..evo.algorithm import GASettings, run_ga
 from ..evo.conditions import Condition, make_condition
 from ..evo.executors import EXECUTORS, make_executor
@@ -71,8 +72,9 @@ class RunSpec:
         flat |= {f"operators.{k}": v for k, v in asdict(self.operators).items()}
         flat |= {f"plasticity.{k}": v for k, v in asdict(self.condition).items() if k != "name"}
         flat["encoding"] = self.encoding
-        if self.task.backend != "compiled":  # absent for the exact one: the checkpoints'
-            flat["backend"] = self.task.backend  # context of earlier runs stays theirs
+        # nothing for the exact backend: the checkpoints' context of earlier runs stays
+        # theirs; the fast one's revision: a fast run's checkpoint refuses another revision
+        flat |= backend_identity(self.task.backend)
         for section, values in (self.encoding_settings or {}).items():
             if isinstance(values, dict):
                 flat |= {f"{section}.{k}": v for k, v in values.items()}

@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..envs.physics import resolve_variant
 from ..envs.tasks import STRATA, task_spec
-from ..evaluation.evaluator import Episodes, Points, check_backend, evaluate
+from ..evaluation.evaluator import Episodes, Points, backend_identity, check_backend, evaluate
 from ..evo.executors import make_executor
 from ..plasticity.rules import PROTOCOLS, get_rule
 from .errors import UsageError
@@ -104,12 +104,13 @@ class SweepSpec:
     def settings(self) -> dict[str, Any]:
         """The manifest's settings (no ``params`` key for a published-rule-only grid, no
         ``weight_changes`` key when they are computed and no ``backend`` key for the exact
-        one, so the fingerprints of existing sweeps do not change)."""
+        one, so the fingerprints of existing sweeps do not change; the fast one's with its
+        revision, ``evaluator.backend_identity``)."""
         out = asdict(self)
         if self.weight_changes:
             del out["weight_changes"]
-        if self.backend == "compiled":
-            del out["backend"]
+        del out["backend"]
+        out |= backend_identity(self.backend)
         if not self.params:
             del out["params"]
         else:

@@ -16,7 +16,7 @@ from morphoplast.evaluation.controller import (
     tanh_fast,
 )
 from morphoplast.evaluation.controller.fast import fast_iteration_numpy
-from morphoplast.evaluation.evaluator import Episodes, Points, evaluate, fast_form
+from morphoplast.evaluation.evaluator import FAST_REVISION, Episodes, Points, evaluate, fast_form
 from morphoplast.evo.fitness import FitnessTask
 from numba import njit
 
@@ -210,3 +210,29 @@ def test_a_fast_sweep_or_campaign_run_is_another_one_than_the_exact():
     (b,) = campaign_specs(compose("campaign", [*small, "backend=fast"]))
     assert b.key == f"{a.key}/fast" and "backend" not in a.params()
     assert b.params()["backend"] == "fast" and b.task.backend == "fast"
+    assert fast.settings()["fast_revision"] == b.params()["fast_revision"] == FAST_REVISION
+    assert "fast_revision" not in a.params()
+
+
+def test_a_fast_dataset_or_checkpoint_of_another_revision_is_refused(tmp_path, monkeypatch):
+    """The fast backend's results change with its revision: a fast sweep's directory or a
+    fast campaign run's checkpoint written under another one is refused, not extended."""
+    from morphoplast.evaluation import evaluator
+    from morphoplast.evo.algorithm import load_checkpoint, save_checkpoint
+    from morphoplast.runs.campaign import campaign_specs
+    from morphoplast.runs.cli import compose
+    from morphoplast.runs.parts import PartWriter
+    from morphoplast.runs.sweep import sweep_schema, sweep_spec
+
+    spec = sweep_spec(compose("sweep", ["study=primary", "backend=fast"]))
+    (run,) = campaign_specs(compose("campaign", ["campaign=demo", "conditions=[A]",
+                                                 "seeds=[1]", "backend=fast"]))  # fmt: skip
+    schema = sweep_schema(spec.param_names)
+    PartWriter(tmp_path / "sweep", schema, spec.settings()).open()
+    checkpoint = tmp_path / "checkpoint.json"
+    save_checkpoint(checkpoint, run.seed, run.ga, 0, [], [], {}, run.params())
+    monkeypatch.setattr(evaluator, "FAST_REVISION", FAST_REVISION + 1)
+    with pytest.raises(ValueError, match="different dataset"):
+        PartWriter(tmp_path / "sweep", schema, spec.settings()).open()
+    with pytest.raises(ValueError, match="belongs to another run.*fast_revision"):
+        load_checkpoint(checkpoint, run.seed, run.ga, run.params())
