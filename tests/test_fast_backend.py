@@ -152,14 +152,17 @@ def test_fast_backend_is_the_exact_one_where_the_reference_sums_sequentially():
     nets = [Network.from_record(r, 6, 3) for r in records]
     assert all(fast_form(net) == "lanes" for net in nets)
     points = Points([0.0, -0.01, 0.05, 0.05], [0.0, 0.01, 0.0, 0.01], [0, 0, 0, 1])
-    episodes = Episodes("acrobot", seeds=tuple(range(42, 58)))
+    episodes = Episodes("acrobot", seeds=tuple(range(42, 58)), variant="link2_mass_2x")
+    switched = 0
     for net in nets[::25]:
         exact = evaluate(net, episodes, points)
         fast = evaluate(net, episodes, points, "fast")
         for field in ("rewards", "lengths", "phase1_rewards", "dw1_sum", "dw2_sum"):
             want, got = getattr(exact, field), getattr(fast, field)
             assert np.array_equal(want, got, equal_nan=True), field
-        assert (fast.dw1_sum[1:3] > 0).all()
+        assert (fast.dw1_sum[1:3] > 0).all() and (fast.dw1_sum[3] == 0).all()
+        switched += int((fast.dw2_sum[3] > 0).sum())  # OFF->ON episodes past the switch
+    assert switched > 0
 
 
 def _reaches_not_all(net):
