@@ -5,7 +5,9 @@ the same network, each part of the lockstep rollout in isolation on one block of
 ``LANES`` states and pre-activations recorded from a real episode of the network:
 
 * matrix-vector sums: ``lanes_iteration`` minus its tanh, x T per environment step;
-* tanh: the exact lane tanh of the N rows, x T;
+* tanh: the kernels' exact tanh of the N rows (``lanes._tanh_computed_rows``: by ranges,
+  ``tanh_rows``, where subnormal products are plain; row by row with the magnitude flags
+  elsewhere), x T;
 * plasticity: the Hebbian trace (``_think_block`` with minus without it) and the rule's
   update (``_update_block``), plastic episodes only;
 * physics: the twin's action readout, step, observation and reward, per episode step;
@@ -43,10 +45,10 @@ from morphoplast.evaluation.controller import (
     aligned_zeros,
     lanes_iteration,
     lanes_row_flags,
-    lanes_tanh,
     prepare_lanes,
     prepare_matvec,
 )
+from morphoplast.evaluation.controller.lanes import _tanh_computed_rows
 from morphoplast.evaluation.evaluator import evaluate
 from morphoplast.evaluation.rollout import _think_block, _update_block
 from numba import types
@@ -68,17 +70,16 @@ _REFILL = 4  # _time_tanh's passes per fresh copy of the pre-activations
 
 
 @numba.njit(cache=True)
-def _time_tanh(Y, Z, n, reps):
-    """reps passes of the tanh over the n rows of Y, in place, from a fresh copy of Z every
-    _REFILL passes: a few tanh of tanh keep each row in its range (the copy would otherwise
-    be a third of the time measured, and its subtraction as noisy as the difference)."""
-    acc = 0
+def _time_tanh(ops, meta, Y, Z, FY, reps):
+    """reps passes of the kernels' tanh over the N rows of Y (a program of every row), in
+    place, from a fresh copy of Z every _REFILL passes: a few tanh of tanh keep each row in
+    its range (the copy would otherwise be a third of the time measured, and its
+    subtraction as noisy as the difference)."""
     for rep in range(reps):
         if rep % _REFILL == 0:
             Y[: Z.size] = Z
-        for r in range(n):
-            acc |= lanes_tanh(Y, r * LANES)
-    return acc
+        _tanh_computed_rows(ops, np.int64(0), meta, Y, 0, FY, 0)
+    return Y[0]
 
 
 @numba.njit(cache=True)
@@ -262,7 +263,7 @@ def breakdown(net, episodes, points) -> dict:
     reps = max(1, int(2e7 / max(1, e * LANES)))
     t = _interleaved({
         "iteration": (_time_iterations, (ops, meta, W, X.copy(), Y, FX, FY), reps),
-        "tanh+copy": (_time_tanh, (Y, Z, n), reps),
+        "tanh+copy": (_time_tanh, (ops, meta, Y, Z, FY), reps),
         "copy": (_time_copy, (Y, Z), reps),
     })  # fmt: skip
     iteration = t["iteration"]
