@@ -484,18 +484,106 @@ def _move_lane(
     states, obs, acc
 ):
     """Episode slot src takes over slot dst (src's data is left as it was)."""
+    _move_episode(src, dst, n_rows_state, n_edges, X, W, XB, WB, ids, offon, states, obs, acc)
+    if plastic:
+        _move_edge_rows(P, EB, n_edges, src, dst)
+        ETA[dst] = ETA[src]
+        LAM[dst] = LAM[src]
+        UPD[dst] = UPD[src]
+
+
+# the batch bookkeeping both lockstep rollouts share (this one's and rollout_rules')
+
+
+@njit(**_JIT)
+def _lane_buffers(n_blocks, n_edges, n_rows, w0, traced):
+    """A batch's weights W (every lane w0; a zero row E per block), states X and Y, the
+    three more state buffers Z of the grouped trace (``traced`` batches where subnormal
+    products are plain, ``_think_block_grouped``) and the rows' magnitude flags FX, FY."""
+    WB = (n_edges + 1) * LANES
+    XB = n_rows * LANES
+    W = aligned_zeros(n_blocks * WB, F32)
+    for b in range(n_blocks):
+        for k in range(n_edges):
+            W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
+    X = aligned_zeros(n_blocks * XB, F32)
+    Y = aligned_zeros(n_blocks * XB, F32)
+    Z = aligned_zeros(3 * XB if traced and not SLOW_SUBNORMALS else 0, F32)
+    FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    return W, X, Y, Z, FX, FY
+
+
+@njit(**_JIT)
+def _write_inputs(X, XB, inputs, obs, active):
+    """Each active slot's observation into its input neurons' states."""
+    for q in range(active):
+        base = (q // LANES) * XB + q % LANES
+        for k in range(inputs.size):
+            X[base + inputs[k] * LANES] = obs[q, k]
+
+
+@njit(**_JIT)
+def _step_envs(
+    code, X, XB, outputs, outs, act, act_low, act_high, params, states, obs, acc, rewards, done,
+    t, in_phase2, max_steps, active
+):
+    """Step t of each active slot's environment on its output states (X): its reward
+    into rewards and its running statistics, done where it ended."""
+    for q in range(active):
+        base = (q // LANES) * XB + q % LANES
+        for k in range(outputs.size):
+            outs[k] = X[base + outputs[k] * LANES]
+        terminated = env_act(code, states[q], outs, act, act_low, act_high, params)
+        env_observe(code, states[q], obs[q])
+        reward = env_reward(code, terminated, states[q])
+        rewards[q] = reward
+        acc[q, TOTAL] += reward
+        acc[q, LENGTH] = t
+        if not in_phase2:
+            acc[q, PHASE1] += reward
+            acc[q, PHASE1_LENGTH] = t
+        done[q] = terminated or t >= max_steps
+
+
+@njit(**_JIT)
+def _add_weight_changes(acc, change, n_edges, offon, b, active, in_phase2):
+    """Block b's step of summed |delta w| (``change``, per lane) into its episodes' phase
+    1 or phase 2 statistic, as their mean over the edges (an OFF->ON episode has none in
+    phase 1)."""
+    for q in range(b * LANES, min((b + 1) * LANES, active)):
+        if in_phase2:
+            acc[q, DW2] += change[q % LANES] / n_edges
+        elif not offon[q]:
+            acc[q, DW1] += change[q % LANES] / n_edges
+
+
+@njit(**_JIT)
+def _report(stats, acc, ids, n_seeds, q):
+    """Slot q's finished episode's statistics into stats[point, seed]."""
+    point, seed = divmod(ids[q], n_seeds)
+    for m in range(N_STATS):
+        stats[point, seed, m] = acc[q, m]
+
+
+@njit(**_JIT)
+def _move_edge_rows(A, EB, n_edges, src, dst):
+    """Slot dst's lane of a per-(edge, lane) buffer A (blocks of EB) takes slot src's."""
+    bs, js = divmod(src, LANES)
+    bd, jd = divmod(dst, LANES)
+    for k in range(n_edges):
+        A[bd * EB + k * LANES + jd] = A[bs * EB + k * LANES + js]
+
+
+@njit(**_JIT)
+def _move_episode(src, dst, n_rows_state, n_edges, X, W, XB, WB, ids, offon, states, obs, acc):
+    """What every lockstep rollout moves when slot src takes over slot dst: the states,
+    weights, episode, protocol flag, environment and statistics."""
     bs, js = divmod(src, LANES)
     bd, jd = divmod(dst, LANES)
     for r in range(n_rows_state):
         X[bd * XB + r * LANES + jd] = X[bs * XB + r * LANES + js]
-    for k in range(n_edges):
-        W[bd * WB + k * LANES + jd] = W[bs * WB + k * LANES + js]
-    if plastic:
-        for k in range(n_edges):
-            P[bd * EB + k * LANES + jd] = P[bs * EB + k * LANES + js]
-        ETA[dst] = ETA[src]
-        LAM[dst] = LAM[src]
-        UPD[dst] = UPD[src]
+    _move_edge_rows(W, WB, n_edges, src, dst)
     ids[dst] = ids[src]
     offon[dst] = offon[src]
     states[dst] = states[src]
@@ -533,16 +621,7 @@ def _run_batch(
     EB = n_edges * LANES
     trace = plastic and n_edges > 0
 
-    W = aligned_zeros(n_blocks * WB, F32)
-    for b in range(n_blocks):
-        for k in range(n_edges):
-            W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
-    X = aligned_zeros(n_blocks * XB, F32)
-    Y = aligned_zeros(n_blocks * XB, F32)
-    # three more state buffers of a block, where the trace is grouped (_think_block_grouped)
-    Z = aligned_zeros(3 * XB if trace and not fast and not SLOW_SUBNORMALS else 0, F32)
-    FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)  # row magnitude flags of X and Y
-    FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    W, X, Y, Z, FX, FY = _lane_buffers(n_blocks, n_edges, n_rows, w0, trace and not fast)
     nb_plastic = n_blocks if trace else 0
     P = aligned_zeros(nb_plastic * EB, F32)
     H = aligned_zeros(nb_plastic * EB, F32)
@@ -558,6 +637,7 @@ def _run_batch(
     states = np.empty((slots, states0.shape[1]))
     obs = np.empty((slots, obs0.shape[1]), dtype=F32)
     acc = np.zeros((slots, N_STATS))
+    rewards = np.zeros(slots)
     outs = np.empty(outputs.size, dtype=F32)
     act = np.empty(outputs.size, dtype=F32)
     for q in range(slots):
@@ -585,10 +665,7 @@ def _run_batch(
         in_phase2 = t >= switch_step
         if trace and t == switch_step:  # OFF->ON: from now on every episode updates
             UPD[:] = 1
-        for q in range(active):
-            base = (q // LANES) * XB + q % LANES
-            for k in range(inputs.size):
-                X[base + inputs[k] * LANES] = obs[q, k]
+        _write_inputs(X, XB, inputs, obs, active)
         blocks = (active + LANES - 1) // LANES
         for b in range(blocks):
             updates = False
@@ -612,19 +689,8 @@ def _run_batch(
         if thinking_steps % 2 == 1:
             X, Y = Y, X  # the final states are in Y
         params = params2 if in_phase2 else params1
-        for q in range(active):
-            base = (q // LANES) * XB + q % LANES
-            for k in range(outputs.size):
-                outs[k] = X[base + outputs[k] * LANES]
-            terminated = env_act(code, states[q], outs, act, act_low, act_high, params)
-            env_observe(code, states[q], obs[q])
-            reward = env_reward(code, terminated, states[q])
-            acc[q, TOTAL] += reward
-            acc[q, LENGTH] = t
-            if not in_phase2:
-                acc[q, PHASE1] += reward
-                acc[q, PHASE1_LENGTH] = t
-            done[q] = terminated or t >= max_steps
+        _step_envs(code, X, XB, outputs, outs, act, act_low, act_high, params, states, obs,
+                   acc, rewards, done, t, in_phase2, max_steps, active)  # fmt: skip
         if trace:
             for b in range(blocks):
                 updates = False
@@ -636,11 +702,7 @@ def _run_batch(
                     rule, W, b * WB, P, H, w0, ETA, LAM, UPD, b * EB, b * LANES, n_edges, change,
                     absd, factors
                 )
-                for q in range(b * LANES, min((b + 1) * LANES, active)):
-                    if in_phase2:
-                        acc[q, DW2] += change[q % LANES] / n_edges
-                    elif not offon[q]:
-                        acc[q, DW1] += change[q % LANES] / n_edges
+                _add_weight_changes(acc, change, n_edges, offon, b, active, in_phase2)
         if (mode == _RECORD or mode == _RECORD_ONLY) and t == switch_step - 1:
             _record_phase1(snap, ids, n_seeds, active, done, X, XB, n, states, obs, acc)
         # finished episodes: report, then refill their slots from the end
@@ -649,9 +711,7 @@ def _run_batch(
             if not done[q]:
                 q += 1
                 continue
-            point, seed = divmod(ids[q], n_seeds)
-            for m in range(N_STATS):
-                stats[point, seed, m] = acc[q, m]
+            _report(stats, acc, ids, n_seeds, q)
             active -= 1
             if q != active:
                 _move_lane(

@@ -21,7 +21,6 @@ import functools
 import numpy as np
 
 from .._jit import njit, numba
-from ..envs.twin_base import env_act, env_observe, env_reward
 from ..plasticity.rules import OFF_ON, _add, _mul
 from .controller import (
     LANES,
@@ -34,14 +33,15 @@ from .controller import (
 from .controller.intrinsics import _LANE_SHIFT, SLOW_SUBNORMALS
 from .rollout import (
     _ALL_ON,
-    DW1,
-    DW2,
-    LENGTH,
     N_STATS,
-    PHASE1,
-    PHASE1_LENGTH,
-    TOTAL,
+    _add_weight_changes,
+    _lane_buffers,
+    _move_edge_rows,
+    _move_episode,
+    _report,
+    _step_envs,
     _think_block_grouped,
+    _write_inputs,
     commit_update,
 )
 
@@ -291,16 +291,7 @@ def _run_batch_general(
     EB = n_edges * LANES
     trace = plastic and n_edges > 0
 
-    W = aligned_zeros(n_blocks * WB, F32)
-    for b in range(n_blocks):
-        for k in range(n_edges):
-            W[b * WB + k * LANES : b * WB + (k + 1) * LANES] = w0[k]
-    X = aligned_zeros(n_blocks * XB, F32)
-    Y = aligned_zeros(n_blocks * XB, F32)
-    # three more state buffers of a block, where the trace is grouped (_think_block_sums)
-    Z = aligned_zeros(3 * XB if trace and not SLOW_SUBNORMALS else 0, F32)
-    FX = np.zeros(n_blocks * n_rows, dtype=np.uint8)
-    FY = np.zeros(n_blocks * n_rows, dtype=np.uint8)
+    W, X, Y, Z, FX, FY = _lane_buffers(n_blocks, n_edges, n_rows, w0, trace)
     nbp = n_blocks if trace else 0
     P = aligned_zeros(nbp * EB, F32)
     EL = aligned_zeros(nbp * EB, F32)
@@ -348,10 +339,7 @@ def _run_batch_general(
         in_phase2 = t >= switch_step
         if t == switch_step:
             s_upd[:] = True
-        for q in range(active):
-            base = (q // LANES) * XB + q % LANES
-            for k in range(inputs.size):
-                X[base + inputs[k] * LANES] = obs[q, k]
+        _write_inputs(X, XB, inputs, obs, active)
         blocks = (active + LANES - 1) // LANES
         for b in range(blocks):
             if trace:
@@ -366,36 +354,20 @@ def _run_batch_general(
         if thinking_steps % 2 == 1:
             X, Y = Y, X
         params = params2 if in_phase2 else params1
-        for q in range(active):
-            base = (q // LANES) * XB + q % LANES
-            for k in range(outputs.size):
-                outs[k] = X[base + outputs[k] * LANES]
-            terminated = env_act(code, states[q], outs, act, act_low, act_high, params)
-            env_observe(code, states[q], obs[q])
-            reward = env_reward(code, terminated, states[q])
-            rewards[q] = reward
-            acc[q, TOTAL] += reward
-            acc[q, LENGTH] = t
-            if not in_phase2:
-                acc[q, PHASE1] += reward
-                acc[q, PHASE1_LENGTH] = t
-            done[q] = terminated or t >= max_steps
-            if trace:
-                mr[q] = reward - rbar[q]
-                if mod_neuron >= 0:
-                    mn[q] = X[base + mod_neuron * LANES]
+        _step_envs(code, X, XB, outputs, outs, act, act_low, act_high, params, states, obs,
+                   acc, rewards, done, t, in_phase2, max_steps, active)  # fmt: skip
         if trace:
+            for q in range(active):  # the modulators the update reads
+                mr[q] = rewards[q] - rbar[q]
+                if mod_neuron >= 0:
+                    mn[q] = X[(q // LANES) * XB + q % LANES + mod_neuron * LANES]
             for b in range(blocks):
                 update(
                     n_edges, edges, tags, thinking_steps, W, b * WB, P, EL, H, b * EB,
                     w0, SA, SB, SQ, b * XB, s_eta, s_lam, s_theta, s_wmax, s_upd, mr, mn, b,
                     change, absd, lane_theta
                 )
-                for q in range(b * LANES, min((b + 1) * LANES, active)):
-                    if in_phase2:
-                        acc[q, DW2] += change[q % LANES] / n_edges
-                    elif not offon[q]:
-                        acc[q, DW1] += change[q % LANES] / n_edges
+                _add_weight_changes(acc, change, n_edges, offon, b, active, in_phase2)
             if beta_index >= 0:
                 for q in range(active):
                     rbar[q] = rbar[q] + s_theta[q, beta_index] * (rewards[q] - rbar[q])
@@ -404,9 +376,7 @@ def _run_batch_general(
             if not done[q]:
                 q += 1
                 continue
-            point, seed = divmod(ids[q], n_seeds)
-            for m in range(N_STATS):
-                stats[point, seed, m] = acc[q, m]
+            _report(stats, acc, ids, n_seeds, q)
             active -= 1
             if q != active:
                 _move(
@@ -433,23 +403,10 @@ def _move(
 ):
     """Episode slot src takes over slot dst (the sums SA/SB/SQ and H are rebuilt every
     step, so they need not move)."""
-    bs, js = divmod(src, LANES)
-    bd, jd = divmod(dst, LANES)
-    for r in range(n_rows_state):
-        X[bd * XB + r * LANES + jd] = X[bs * XB + r * LANES + js]
-    for k in range(n_edges):
-        W[bd * WB + k * LANES + jd] = W[bs * WB + k * LANES + js]
+    _move_episode(src, dst, n_rows_state, n_edges, X, W, XB, WB, ids, offon, states, obs, acc)
     if plastic:
-        for k in range(n_edges):
-            s = bs * EB + k * LANES + js
-            d = bd * EB + k * LANES + jd
-            P[d] = P[s]
-            EL[d] = EL[s]
-    ids[dst] = ids[src]
-    offon[dst] = offon[src]
-    states[dst] = states[src]
-    obs[dst] = obs[src]
-    acc[dst] = acc[src]
+        _move_edge_rows(P, EB, n_edges, src, dst)
+        _move_edge_rows(EL, EB, n_edges, src, dst)
     s_eta[dst] = s_eta[src]
     s_lam[dst] = s_lam[src]
     s_theta[dst] = s_theta[src]
