@@ -91,6 +91,15 @@ def controller_of(net: Network):
     return plan.edge_order, think
 
 
+def _add_step(out: np.ndarray, reward: float, t: int, in_phase2: bool) -> None:
+    """Step t's reward into an episode's statistics (``out``, the rollout's layout)."""
+    out[TOTAL] += reward
+    out[LENGTH] = t
+    if not in_phase2:
+        out[PHASE1] += reward
+        out[PHASE1_LENGTH] = t
+
+
 def rollout_gym(
     net: Network,
     env: gym.Env,
@@ -127,11 +136,7 @@ def rollout_gym(
         action = decode(x[net.outputs])
         obs, reward, terminated, truncated, info = env.step(action)
         in_phase2 = info.get("phase", 1) == 2
-        out[TOTAL] += reward
-        out[LENGTH] = t
-        if not in_phase2:
-            out[PHASE1] += reward
-            out[PHASE1_LENGTH] = t
+        _add_step(out, reward, t, in_phase2)
         if plastic and n_edges and (in_phase2 or protocol != OFF_ON):
             p_new = update(p, h, w0, eta, decay)
             delta = p_new - p
@@ -224,11 +229,7 @@ def rollout_gym_general(
         action = decode(x[net.outputs])
         obs, reward, terminated, truncated, info = env.step(action)
         in_phase2 = info.get("phase", 1) == 2
-        out[TOTAL] += reward
-        out[LENGTH] = t
-        if not in_phase2:
-            out[PHASE1] += reward
-            out[PHASE1_LENGTH] = t
+        _add_step(out, reward, t, in_phase2)
         if trace:
             mr = float(reward) - rbar
             mn = float(x[mod]) if mod >= 0 else 1.0
