@@ -16,7 +16,8 @@ plain one-episode kernel and the gym oracle (real gymnasium, the one-vector comp
 controller and the rules' NumPy versions, a step at a time: a correctness oracle, not
 the published code) per environment step on the same networks, the
 profile breakdown of the first network's evaluation (``evaluator_profile.py``: sums, tanh,
-plasticity, physics, bookkeeping, what subnormal results cost, and the roofline line), and
+plasticity, physics, bookkeeping, what subnormal results cost, what the weights' streaming
+from L2 costs the sums, and the roofline line), and
 the peak memory.
 """
 

@@ -22,6 +22,15 @@ unless they overshoot it (printed: then "the rest" is 0 and the parts are too la
 The roofline line: the edge multiply-adds the sums do (E x T x episode steps) per second,
 overall and inside the sums alone, against the core's float32 FMA peak.
 
+And, where the reference's sum is sequential (Acrobot), what the weights' streaming costs
+the sums (``footprint``): a plastic block's weights (E x LANES floats, 64-110 KiB on the
+competent Acrobot networks) exceed a core's L1, so every thinking iteration reads them
+from L2. The sums over the network's rows program, T iterations in a row, against the
+same rows in chunks of whole strongly connected components (topological order, at most
+``CHUNK_EDGES`` in-edges a chunk, each chunk's T iterations in turn, its weights then in
+L1), per edge, on random states: how much an order by components could take off the
+sums (an order the kernels do not run: it would also keep each chunk's state history).
+
 And what subnormal results cost (``subnormal_cost``), which the parts above, timed on
 recorded states, see only in part: the same ``evaluate`` call timed with the core's
 flush-to-zero and denormals-are-zero modes set (MXCSR FTZ | DAZ) against the default,
@@ -48,12 +57,18 @@ from morphoplast.evaluation.controller import (
     prepare_lanes,
     prepare_matvec,
 )
-from morphoplast.evaluation.controller.lanes import _tanh_computed_rows
+from morphoplast.evaluation.controller.lanes import (
+    _row_groups_program,
+    _tanh_computed_rows,
+    lanes_row_group_sum,
+)
 from morphoplast.evaluation.evaluator import evaluate
 from morphoplast.evaluation.rollout import _think_block, _update_block
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 F32 = np.float32
 
@@ -202,6 +217,88 @@ def _interleaved(timings: dict, rounds: int = 7) -> dict:
     return {name: float(np.median(np.asarray(v) / first)) * scale for name, v in per_round.items()}
 
 
+CHUNK_EDGES = 256  # a chunk's weights: 256 x LANES floats = 16 KiB, inside any L1
+
+
+@numba.njit(cache=True)
+def _time_chunk_sums(ops, starts, W, X, Y, T, reps):
+    """reps x (for each chunk's rows program at ops[starts[c]:]: T passes of its sums)."""
+    for _ in range(reps):
+        for c in range(starts.size):
+            for _ in range(T):
+                k = np.uint64(starts[c])
+                n_groups = ops[k]
+                k += np.uint64(1)
+                for _ in range(n_groups):
+                    count, n_rows = ops[k], ops[k + np.uint64(1)]
+                    k += np.uint64(2)
+                    lanes_row_group_sum(Y, 0, W, 0, X, 0, ops, np.int64(k), count, n_rows)
+                    k += np.uint64(n_rows * (2 + count))
+    return Y[0]
+
+
+def component_chunks(n: int, post: np.ndarray, pre: np.ndarray) -> tuple[list, int]:
+    """Row masks of chunks of whole strongly connected components in a topological order
+    of their condensation, each of at most CHUNK_EDGES in-edges (a larger component
+    alone), and the number of components."""
+    graph = csr_matrix((np.ones(pre.size), (pre, post)), shape=(n, n))
+    n_comp, label = connected_components(graph, directed=True, connection="strong")
+    cross = label[pre] != label[post]
+    src, dst = np.unique(np.stack([label[pre][cross], label[post][cross]]), axis=1)
+    indegree = np.bincount(dst, minlength=n_comp)
+    ready, order = list(np.flatnonzero(indegree == 0)), []
+    while ready:  # Kahn's order
+        c = ready.pop()
+        order.append(c)
+        for d in dst[src == c]:
+            indegree[d] -= 1
+            if indegree[d] == 0:
+                ready.append(d)
+    in_edges = np.bincount(label[post], minlength=n_comp)
+    chunks, current, size = [], [], 0
+    for c in order:
+        if current and size + in_edges[c] > CHUNK_EDGES:
+            chunks.append(current)
+            current, size = [], 0
+        current.append(c)
+        size += in_edges[c]
+    chunks.append(current)
+    return [np.isin(label, chunk) for chunk in chunks], n_comp
+
+
+def footprint(net, plan) -> dict | None:
+    """{"whole", "chunked"}: ns per edge of the sums (see the module doc), with the chunk
+    and component counts; None where the plan is not sequential."""
+    if not plan.sequential:
+        return None
+    n, e, T = net.n_neurons, plan.n_edges, net.thinking_steps
+    post, pre = plan.post.astype(np.int64), plan.pre.astype(np.int64)
+    rng = np.random.default_rng(0)
+    W = aligned_zeros((e + 1) * LANES, F32)
+    W[: e * LANES] = rng.normal(0, 0.5, e * LANES)
+    X = aligned_zeros(n * LANES, F32)
+    X[:] = rng.uniform(-1, 1, n * LANES)
+    Y = aligned_zeros(n * LANES, F32)
+    whole = _row_groups_program(post, pre, np.ones(n, dtype=bool))
+    masks, n_comp = component_chunks(n, post, pre)
+    programs = [_row_groups_program(post, pre, mask) for mask in masks]
+    starts = np.cumsum([0] + [p.size for p in programs[:-1]]).astype(np.int64)
+    args = {"whole": (whole, np.zeros(1, np.int64)), "chunked": (np.concatenate(programs), starts)}
+    sums = {}
+    for name, (ops, at) in args.items():  # the chunks give every row its sum, once
+        Y[:] = np.nan
+        _time_chunk_sums(ops, at, W, X, Y, 1, 1)
+        sums[name] = Y.copy()
+    if not np.array_equal(sums["whole"].view(np.int32), sums["chunked"].view(np.int32)):
+        raise AssertionError("the component chunks do not compute the network's sums")
+    reps = max(1, int(2e7 / (e * LANES * T)))
+    t = _interleaved({
+        name: (_time_chunk_sums, (ops, at, W, X, Y, T), reps) for name, (ops, at) in args.items()
+    })  # fmt: skip
+    per_edge = {name: seconds / (e * T) * 1e9 for name, seconds in t.items()}
+    return {**per_edge, "chunks": len(masks), "components": n_comp}
+
+
 def recorded_states(net, episodes, plan, w0, samples: int = LANES):
     """``samples`` (state, pre-activation) pairs of thinking iterations of a real frozen
     episode (the first reset seed; NumPy arithmetic, close to but not the kernel's bits),
@@ -304,6 +401,7 @@ def breakdown(net, episodes, points) -> dict:
         "subnormal_cost": subnormal_cost(net, episodes, points),
         "edge_macs_per_s": macs / total,
         "edge_macs_per_s_in_sums": e * LANES / max(iteration - tanh, 1e-12),
+        "footprint": footprint(net, plan),
     }
 
 
@@ -318,6 +416,11 @@ def print_breakdown(result: dict, peak: float) -> None:
               f"{explained / total:.0%} of the measured total)")  # fmt: skip
     print(f"    {'subnormal results (of all)':<28} {result['subnormal_cost']:6.1%}  (saved "
           f"per step with flush-to-zero: what the core's underflow penalty costs)")  # fmt: skip
+    fp = result["footprint"]
+    if fp is not None:
+        print(f"    {'sums, weights from L2':<28} {fp['whole']:.2f} ns per edge; in L1, by "
+              f"{fp['chunks']} chunks of its {fp['components']} components: "
+              f"{fp['chunked']:.2f} ns ({fp['chunked'] / fp['whole'] - 1:+.0%})")  # fmt: skip
     print(
         f"  roofline: {result['edge_macs_per_s'] / 1e9:.2f} G edge multiply-adds/s overall "
         f"({result['edge_macs_per_s'] / peak:.1%} of the {peak / 1e9:.0f} G/s FMA peak); "
