@@ -25,7 +25,7 @@ overall and inside the sums alone, against the core's float32 FMA peak.
 And, where the reference's sum is sequential (Acrobot), what the weights' streaming costs
 the sums (``footprint``): a plastic block's weights (E x LANES floats, 64-110 KiB on the
 competent Acrobot networks) exceed a core's L1, so every thinking iteration reads them
-from L2. The sums over the network's rows program, T iterations in a row, against the
+from L2. The sums over a rows program of all its rows, T iterations in a row, against the
 same rows in chunks of whole strongly connected components (topological order, at most
 ``CHUNK_EDGES`` in-edges a chunk, each chunk's T iterations in turn, its weights then in
 L1), per edge, on random states: how much an order by components could take off the
@@ -268,10 +268,11 @@ def component_chunks(n: int, post: np.ndarray, pre: np.ndarray) -> tuple[list, i
 
 def footprint(net, plan) -> dict | None:
     """{"whole", "chunked"}: ns per edge of the sums (see the module doc), with the chunk
-    and component counts; None where the plan is not sequential."""
-    if not plan.sequential:
-        return None
+    and component counts; None where the plan is not sequential (or has no edges or no
+    thinking iterations)."""
     n, e, T = net.n_neurons, plan.n_edges, net.thinking_steps
+    if not plan.sequential or e == 0 or T == 0:
+        return None
     post, pre = plan.post.astype(np.int64), plan.pre.astype(np.int64)
     rng = np.random.default_rng(0)
     W = aligned_zeros((e + 1) * LANES, F32)
