@@ -59,8 +59,8 @@ from morphoplast.evaluation.controller import (
 )
 from morphoplast.evaluation.controller.lanes import (
     _row_groups_program,
+    _rows_sums,
     _tanh_computed_rows,
-    lanes_row_group_sum,
 )
 from morphoplast.evaluation.evaluator import evaluate
 from morphoplast.evaluation.rollout import _think_block, _update_block
@@ -222,18 +222,12 @@ CHUNK_EDGES = 256  # a chunk's weights: 256 x LANES floats = 16 KiB, inside any 
 
 @numba.njit(cache=True)
 def _time_chunk_sums(ops, starts, W, X, Y, T, reps):
-    """reps x (for each chunk's rows program at ops[starts[c]:]: T passes of its sums)."""
+    """reps x (for each chunk's rows program at ops[starts[c]:]: T passes of its sums,
+    the kernels' own ``_rows_sums``)."""
     for _ in range(reps):
         for c in range(starts.size):
             for _ in range(T):
-                k = np.uint64(starts[c])
-                n_groups = ops[k]
-                k += np.uint64(1)
-                for _ in range(n_groups):
-                    count, n_rows = ops[k], ops[k + np.uint64(1)]
-                    k += np.uint64(2)
-                    lanes_row_group_sum(Y, 0, W, 0, X, 0, ops, np.int64(k), count, n_rows)
-                    k += np.uint64(n_rows * (2 + count))
+                _rows_sums(ops, starts[c], W, 0, X, 0, Y, 0, None)
     return Y[0]
 
 

@@ -854,9 +854,19 @@ def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w):
     (the same bits as the instruction sections: each row's chain in the same order, from
     the same +0). With the count constant over a group, the next row's words do not wait
     on a load of this row's count: Acrobot iterations 10-25% faster in isolation."""
+    _rows_sums(ops, meta[_M_ROWS_AT], W, wo, X, xo, Y, yo, shared_w)
+    listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]  # the list precedes the rows program
+    _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo)
+
+
+@njit(inline="always", **_JIT)
+def _rows_sums(ops, at, W, wo, X, xo, Y, yo, shared_w):
+    """The sums of the rows program at ops[at:] (``_row_groups_program``), a group of rows
+    of one edge count at a time, into Y at yo (``lanes_row_group_sum``, or
+    ``lanes_row_group_sum_shared`` on ``shared_w``, a compile-time choice)."""
     # k unsigned: numba then indexes ops without its negative-index wraparound code (a
     # shift, an and, a compare and a select per load: a third of a row's header)
-    k = np.uint64(meta[_M_ROWS_AT])
+    k = np.uint64(at)
     one, two = np.uint64(1), np.uint64(2)
     n_groups = ops[k]
     k += one
@@ -868,8 +878,6 @@ def _rows_iteration(ops, meta, W, wo, X, xo, Y, yo, FY, fo, shared_w):
         else:
             lanes_row_group_sum_shared(Y, yo, shared_w, 0, X, xo, ops, np.int64(k), count, n_rows)
         k += np.uint64(n_rows * (2 + count))
-    listed = meta[_M_ROWS_AT] - meta[_M_ROWS_COMPUTED]  # the list precedes the rows program
-    _tanh_computed_rows(ops, listed, meta, Y, yo, FY, fo)
 
 
 @njit(inline="always", **_JIT)  # each kernel keeps one inlined tanh loop, see below
