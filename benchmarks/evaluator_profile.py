@@ -28,8 +28,10 @@ competent Acrobot networks) exceed a core's L1, so every thinking iteration read
 from L2. The sums over a rows program of all its rows, T iterations in a row, against the
 same rows in chunks of whole strongly connected components (topological order, at most
 ``CHUNK_EDGES`` in-edges a chunk, each chunk's T iterations in turn, its weights then in
-L1), per edge, on random states: how much an order by components could take off the
-sums (an order the kernels do not run: it would also keep each chunk's state history).
+L1), per edge, on random states: what the weights' L2 reads cost the sums. The kernels
+do not run that order. A whole thinking step in it needs each chunk's states of every
+iteration, for the chunks downstream and for the trace, and with them it ran 1.4-1.9x
+slower than the kernels' order (``benchmarks/HISTORY.md``, the twelfth session).
 
 And what subnormal results cost (``subnormal_cost``), which the parts above, timed on
 recorded states, see only in part: the same ``evaluate`` call timed with the core's
@@ -38,6 +40,8 @@ alternately, per environment step. A float32 product whose result underflows cos
 Zen 5 core about 2.5x a normal one, in every lane of its vector if one lane underflows;
 flushed, it costs nothing extra. Those modes change the results (an underflow becomes 0,
 so the episodes differ), which is why they are used here for the timing only and per step.
+And that penalty itself (``underflow_penalty``): a vector multiply-add on rows in L1
+whose product underflows in one lane (to 0 or a subnormal), against a normal one.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ from morphoplast.evaluation.controller import (
     LANES,
     aligned_zeros,
     lanes_iteration,
+    lanes_muladd,
     lanes_row_flags,
     prepare_lanes,
     prepare_matvec,
@@ -185,6 +190,38 @@ def subnormal_cost(net, episodes, points, rounds: int = 5) -> float:
                 swap_mxcsr(np.uint32(default))
             per_step[flushed] = min(per_step[flushed], seconds / float(np.nansum(ev.lengths)))
     return max(0.0, 1.0 - per_step[True] / per_step[False])
+
+
+_PENALTY_ROWS = 48  # 3 x 48 rows of LANES floats: 9 KiB, in L1
+
+
+@numba.njit(cache=True)
+def _time_muladds(D, A, B, C, reps):
+    for _ in range(reps):
+        for k in range(_PENALTY_ROWS):
+            o = k * LANES
+            lanes_muladd(D, o, A, o, B, o, C, o)
+    return D[0]
+
+
+def underflow_penalty() -> dict:
+    """{"normal", "underflow"}: ns per vector multiply-add d = c + a * b, independent rows
+    in L1, with every product normal, and with one lane's product underflowing (2^-80 x
+    2^-80 rounds to 0, the same cost as a subnormal result here)."""
+
+    def rows(first_lane):
+        a = aligned_zeros(_PENALTY_ROWS * LANES, F32)
+        a[:] = 0.5
+        a[::LANES] = first_lane
+        return a
+
+    D, C = aligned_zeros(_PENALTY_ROWS * LANES, F32), rows(0.5)
+    reps = 20_000
+    t = _interleaved({
+        "normal": (_time_muladds, (D, rows(0.5), rows(0.5), C), reps),
+        "underflow": (_time_muladds, (D, rows(2.0**-80), rows(2.0**-80), C), reps),
+    })  # fmt: skip
+    return {name: seconds / _PENALTY_ROWS * 1e9 for name, seconds in t.items()}
 
 
 def _cpu(fn, *args, reps_arg: int) -> float:
@@ -394,6 +431,7 @@ def breakdown(net, episodes, points) -> dict:
         "total": total,
         "parts": parts,
         "subnormal_cost": subnormal_cost(net, episodes, points),
+        "underflow_penalty": underflow_penalty(),
         "edge_macs_per_s": macs / total,
         "edge_macs_per_s_in_sums": e * LANES / max(iteration - tanh, 1e-12),
         "footprint": footprint(net, plan),
@@ -411,6 +449,10 @@ def print_breakdown(result: dict, peak: float) -> None:
               f"{explained / total:.0%} of the measured total)")  # fmt: skip
     print(f"    {'subnormal results (of all)':<28} {result['subnormal_cost']:6.1%}  (saved "
           f"per step with flush-to-zero: what the core's underflow penalty costs)")  # fmt: skip
+    pen = result["underflow_penalty"]
+    print(f"    {'underflow penalty':<28} a vector multiply-add {pen['normal']:.2f} ns; with one "
+          f"lane's product underflowing {pen['underflow']:.2f} ns "
+          f"({pen['underflow'] / pen['normal']:.1f}x)")  # fmt: skip
     fp = result["footprint"]
     if fp is not None:
         print(f"    {'sums, weights from L2':<28} {fp['whole']:.2f} ns per edge; in L1, by "
