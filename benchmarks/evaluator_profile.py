@@ -192,7 +192,7 @@ def subnormal_cost(net, episodes, points, rounds: int = 5) -> float:
     return max(0.0, 1.0 - per_step[True] / per_step[False])
 
 
-_PENALTY_ROWS = 48  # 3 x 48 rows of LANES floats: 9 KiB, in L1
+_PENALTY_ROWS = 48  # four arrays of 48 rows of LANES floats: 12 KiB, in L1
 
 
 @numba.njit(cache=True)
