@@ -30,18 +30,19 @@ same rows in chunks of whole strongly connected components (topological order, a
 ``CHUNK_EDGES`` in-edges a chunk, each chunk's T iterations in turn, its weights then in
 L1), per edge, on random states: what the weights' L2 reads cost the sums. The kernels
 do not run that order. A whole thinking step in it needs each chunk's states of every
-iteration, for the chunks downstream and for the trace, and with them it ran 1.4-1.9x
-slower than the kernels' order (``benchmarks/HISTORY.md``, the twelfth session).
+iteration, for the chunks downstream and for the trace, and with them it ran no faster
+than the kernels' order (``benchmarks/HISTORY.md``, the twelfth session).
 
 And what subnormal results cost (``subnormal_cost``), which the parts above, timed on
 recorded states, see only in part: the same ``evaluate`` call timed with the core's
 flush-to-zero and denormals-are-zero modes set (MXCSR FTZ | DAZ) against the default,
 alternately, per environment step. A float32 product whose result underflows costs a
-Zen 5 core about 2.5x a normal one, in every lane of its vector if one lane underflows;
+Zen 5 core about 3x a normal one, in every lane of its vector if one lane underflows;
 flushed, it costs nothing extra. Those modes change the results (an underflow becomes 0,
 so the episodes differ), which is why they are used here for the timing only and per step.
 And that penalty itself (``underflow_penalty``): a vector multiply-add on rows in L1
-whose product underflows in one lane (to 0 or a subnormal), against a normal one.
+whose product underflows to 0 in one lane, against a normal one (each three loads and a
+store; a subnormal product costs the same, ``benchmarks/HISTORY.md``).
 """
 
 from __future__ import annotations

@@ -528,10 +528,12 @@ def _lanes_op2(name, doc, emit):
 
 # Subnormal numbers. The controller's states are often tiny (neurons far from the
 # inputs: the developed weights are all near 1/8), so products, Hebbian products above
-# all, often round to subnormals or have subnormal operands. On x86 cores a float32
+# all, often round to subnormals or have subnormal operands. On Intel cores a float32
 # multiply, fma or subtract that produces a subnormal from normal operands, or a
 # multiply or fma with a subnormal operand, takes a microcode assist (~100 cycles per
-# instruction; measured here), while integer operations, fma with a normal result,
+# instruction; measured on the Xeon; AMD's Zen 5 takes none, an underflowing vector
+# multiply-add costs it about 3x a normal one, see ``intrinsics._subnormals_are_slow``),
+# while integer operations, fma with a normal result,
 # float32 -> float64 conversion and double arithmetic on normal doubles do not. Two
 # exact replacements for round(a * b) (the same bits for every input) avoid them:
 #
