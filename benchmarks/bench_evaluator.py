@@ -17,7 +17,8 @@ controller and the rules' NumPy versions, a step at a time: a correctness oracle
 the published code) per environment step on the same networks, the
 profile breakdown of the first network's evaluation (``evaluator_profile.py``: sums, tanh,
 plasticity, physics, bookkeeping, what subnormal results cost, what the weights' streaming
-from L2 costs the sums, and the roofline line), and
+from L2 costs the sums, and the roofline line; before them, once, the core's underflow
+penalty), and
 the peak memory.
 """
 
@@ -34,7 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from evaluator_profile import breakdown, print_breakdown  # noqa: E402
+from evaluator_profile import breakdown, print_breakdown, underflow_penalty  # noqa: E402
 from golden import load_golden  # noqa: E402
 from morphoplast.development.network import Network  # noqa: E402
 from morphoplast.evaluation.controller import rows_reaching  # noqa: E402
@@ -100,6 +101,10 @@ def main() -> None:
     peak = fma_peak_per_core()
     print(f"machine: {os.cpu_count()} cores; one core used; float32 FMA peak of a core "
           f"~{peak / 1e9:.0f} G multiply-adds/s")  # fmt: skip
+    pen = underflow_penalty()  # the core's, not a network's: measured once
+    print(f"underflow penalty: a vector multiply-add {pen['normal']:.2f} ns; with one lane's "
+          f"product underflowing {pen['underflow']:.2f} ns "
+          f"({pen['underflow'] / pen['normal']:.1f}x)")  # fmt: skip
     for task, grid in GRIDS.items():
         nets = competent_networks(task, args.networks)
         episodes = Episodes(task, seeds=SEEDS)

@@ -40,9 +40,10 @@ alternately, per environment step. A float32 product whose result underflows cos
 Zen 5 core about 3x a normal one, in every lane of its vector if one lane underflows;
 flushed, it costs nothing extra. Those modes change the results (an underflow becomes 0,
 so the episodes differ), which is why they are used here for the timing only and per step.
-And that penalty itself (``underflow_penalty``): a vector multiply-add on rows in L1
-whose product underflows to 0 in one lane, against a normal one (each three loads and a
-store; a subnormal product costs the same, ``benchmarks/HISTORY.md``).
+And that penalty itself (``underflow_penalty``, the core's: ``bench_evaluator.py`` prints
+it once): a vector multiply-add on rows in L1 whose product underflows to 0 in one lane,
+against a normal one (each three loads and a store; a subnormal product costs the same,
+``benchmarks/HISTORY.md``).
 """
 
 from __future__ import annotations
@@ -432,7 +433,6 @@ def breakdown(net, episodes, points) -> dict:
         "total": total,
         "parts": parts,
         "subnormal_cost": subnormal_cost(net, episodes, points),
-        "underflow_penalty": underflow_penalty(),
         "edge_macs_per_s": macs / total,
         "edge_macs_per_s_in_sums": e * LANES / max(iteration - tanh, 1e-12),
         "footprint": footprint(net, plan),
@@ -450,10 +450,6 @@ def print_breakdown(result: dict, peak: float) -> None:
               f"{explained / total:.0%} of the measured total)")  # fmt: skip
     print(f"    {'subnormal results (of all)':<28} {result['subnormal_cost']:6.1%}  (saved "
           f"per step with flush-to-zero: what the core's underflow penalty costs)")  # fmt: skip
-    pen = result["underflow_penalty"]
-    print(f"    {'underflow penalty':<28} a vector multiply-add {pen['normal']:.2f} ns; with one "
-          f"lane's product underflowing {pen['underflow']:.2f} ns "
-          f"({pen['underflow'] / pen['normal']:.1f}x)")  # fmt: skip
     fp = result["footprint"]
     if fp is not None:
         print(f"    {'sums, weights from L2':<28} {fp['whole']:.2f} ns per edge; in L1, by "
