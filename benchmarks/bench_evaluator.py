@@ -14,7 +14,8 @@ multiply-adds per second reached (the edges' products the kernel does; and the d
 N x N products the reference's ``W @ x`` does) next to this core's float32 FMA peak, the
 plain one-episode kernel and the gym oracle (real gymnasium, the one-vector compiled
 controller and the rules' NumPy versions, a step at a time: a correctness oracle, not
-the published code) per environment step on the same networks, the
+the published code) per environment step on the same networks, each network's seconds
+with and without the |delta w| sums (with the share of its edges that reach an output), the
 profile breakdown of the first network's evaluation (``evaluator_profile.py``: sums, tanh,
 plasticity, physics, bookkeeping, what subnormal results cost, what the weights' streaming
 from L2 costs the sums, and the roofline line; before them, once, the core's underflow
@@ -30,6 +31,7 @@ import resource
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -68,17 +70,27 @@ def competent_networks(task: str, count: int) -> list[Network]:
     return [Network.from_record(r, *DIMS[task]) for r in records[::step][:count]]
 
 
-def run(nets, episodes, points, backend, weight_changes=True):
-    """(seconds per network, total environment steps, edge MACs, dense MACs)."""
-    start = time.perf_counter()
+class Timing(NamedTuple):
+    seconds: float  # per network
+    steps: float  # environment steps, all networks
+    edge_macs: float  # the edges' multiply-adds, all networks
+    dense_macs: float  # the reference's dense N x N multiply-adds, all networks
+    per_network: list[float]  # each network's seconds
+
+
+def run(nets, episodes, points, backend, weight_changes=True) -> Timing:
+    """Every network's ``evaluate`` on ``points``, timed."""
     steps = edge_macs = dense_macs = 0.0
+    per_network = []
     for net in nets:
+        start = time.perf_counter()
         ev = evaluate(net, episodes, points, backend, weight_changes)
+        per_network.append(time.perf_counter() - start)
         n_steps = float(ev.lengths.sum())
         steps += n_steps
         edge_macs += n_steps * net.thinking_steps * net.pre.size
         dense_macs += n_steps * net.thinking_steps * net.n_neurons**2
-    return (time.perf_counter() - start) / len(nets), steps, edge_macs, dense_macs
+    return Timing(sum(per_network) / len(nets), steps, edge_macs, dense_macs, per_network)
 
 
 def fma_peak_per_core() -> float:
@@ -110,7 +122,8 @@ def main() -> None:
         episodes = Episodes(task, seeds=SEEDS)
         for backend in ("compiled", "scalar"):  # compile, or load the numba cache
             evaluate(nets[0], Episodes(task, seeds=SEEDS[:1]), Points.one(-0.01, 0.01), backend)
-        seconds, steps, edge_macs, dense_macs = run(nets, episodes, grid, "compiled")
+        full = run(nets, episodes, grid, "compiled")
+        seconds, steps, edge_macs, dense_macs = full[:4]
         per_second = len(grid) / seconds
         step_rate = steps / (seconds * len(nets))
         sizes = ", ".join(f"{n.n_neurons}/{n.pre.size}/T={n.thinking_steps}" for n in nets)
@@ -124,21 +137,26 @@ def main() -> None:
                   f" per core (2 x 1.5 s) -> {speedup:.0f}x (issue 3's target 50x); the "
                   f"reference as issue 14 measured it, {REFERENCE_SECONDS_PER_EVALUATION} s: "
                   f"{measured:.0f}x (target 300x; its machine, not this one)")  # fmt: skip
-        fitness_seconds = run(nets, episodes, grid, "compiled", weight_changes=False)[0]
-        kept = np.mean([rows_reaching(n.n_neurons, n.post, n.pre, n.outputs)[n.post].mean()
-                        for n in nets])  # fmt: skip
-        print(f"  rewards only (GA fitness; the {kept:.0%} of the edges that reach an output): "
-              f"{len(grid) / fitness_seconds:.1f} evaluations/s per core, "
+        fitness = run(nets, episodes, grid, "compiled", weight_changes=False)
+        fitness_seconds = fitness.seconds
+        kept = [rows_reaching(n.n_neurons, n.post, n.pre, n.outputs)[n.post].mean() for n in nets]
+        print(f"  rewards only (GA fitness; the {np.mean(kept):.0%} of the edges that reach an "
+              f"output): {len(grid) / fitness_seconds:.1f} evaluations/s per core, "
               f"{seconds / fitness_seconds:.1f}x the full evaluation")  # fmt: skip
+        # A network whose every edge reaches an output gains nothing from leaving out the
+        # |delta w| sums: its plastic rewards need every edge's trace and update anyway.
+        split = zip(full.per_network, fitness.per_network, kept, strict=True)
+        parts = ", ".join(f"{a:.2f} / {b:.2f} s ({k:.0%})" for a, b, k in split)
+        print(f"  per network, full / rewards only (edges that reach an output): {parts}")
         elapsed = seconds * len(nets)
         print(f"  multiply-adds: {edge_macs / elapsed / 1e9:.2f} G/s on edges, "
               f"{dense_macs / elapsed / 1e9:.2f} G/s dense-equivalent "
               f"({dense_macs / elapsed / peak:.0%} of the FMA peak)")  # fmt: skip
         print_breakdown(breakdown(nets[0], episodes, grid), peak)
         few = Points.grid([-0.01, 0.01], [0.0, 0.01])
-        t_scalar, s_scalar, _, _ = run(nets, episodes, few, "scalar")
-        t_lock, s_lock, _, _ = run(nets, episodes, few, "compiled")
-        t_gym, s_gym, _, _ = run(nets[:1], Episodes(task, seeds=SEEDS[:1]), few, "gym")
+        t_scalar, s_scalar = run(nets, episodes, few, "scalar")[:2]
+        t_lock, s_lock = run(nets, episodes, few, "compiled")[:2]
+        t_gym, s_gym = run(nets[:1], Episodes(task, seeds=SEEDS[:1]), few, "gym")[:2]
         lock_rate = s_lock / (t_lock * len(nets))
         print(f"  per env step, 4 points: lockstep {lock_rate:,.0f}/s; plain kernel "
               f"{s_scalar / (t_scalar * len(nets)):,.0f}/s; gym oracle "
