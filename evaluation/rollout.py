@@ -269,6 +269,14 @@ def _think_block(
         FX, FY = FY, FX
 
 
+@njit(**_LEAF_JIT)  # not inlined: one copy of its code, not seven in each kernel
+def _iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
+    """``lanes_iteration`` for ``_think_block_grouped``'s seven iterations, a call each:
+    inlined at all seven (and ``_think_block``, which inlines them, compiled twice), they
+    made the kernels' first compile about 6x as long, for no faster iterations."""
+    lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo)
+
+
 @njit(inline="always", **_JIT)
 def _edge_rows(pair):
     """(post, pre) offsets of an edge from its two int32 words read as one uint64 (post
@@ -305,10 +313,10 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
     # then its h (C, c0 + k * c_step)
     C, c0, c_step = Z, meta[3] * LANES, 0
     for _ in range(T // 4):
-        lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
-        lanes_iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
-        lanes_iteration(ops, meta, W, wo, A2, o2, A3, o3, FX, FY, fo)
-        lanes_iteration(ops, meta, W, wo, A3, o3, A4, o4, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A2, o2, A3, o3, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A3, o3, A4, o4, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
@@ -322,8 +330,8 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         o0, o1, o2, o3, o4 = o4, o0, o1, o2, o3
         i0, i1, i2, i3, i4 = i4, i0, i1, i2, i3
     if T % 4 >= 2:
-        lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
-        lanes_iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A1, o1, A2, o2, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
@@ -335,7 +343,7 @@ def _think_block_grouped(ops, meta, edges, W, wo, X, Y, Z, xo, FX, FY, fo, H, ho
         o0, o1, o2 = o2, o0, o1
         i0, i1, i2 = i2, i0, i1
     if T % 2:
-        lanes_iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
+        _iteration(ops, meta, W, wo, A0, o0, A1, o1, FX, FY, fo)
         for k in range(n_edges):
             o = ho + k * LANES
             post, pre = _edge_rows(pairs[k])
