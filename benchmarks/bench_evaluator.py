@@ -138,11 +138,10 @@ def main() -> None:
                   f"reference as issue 14 measured it, {REFERENCE_SECONDS_PER_EVALUATION} s: "
                   f"{measured:.0f}x (target 300x; its machine, not this one)")  # fmt: skip
         fitness = run(nets, episodes, grid, "compiled", weight_changes=False)
-        fitness_seconds = fitness.seconds
         kept = [rows_reaching(n.n_neurons, n.post, n.pre, n.outputs)[n.post].mean() for n in nets]
         print(f"  rewards only (GA fitness; the {np.mean(kept):.0%} of the edges that reach an "
-              f"output): {len(grid) / fitness_seconds:.1f} evaluations/s per core, "
-              f"{seconds / fitness_seconds:.1f}x the full evaluation")  # fmt: skip
+              f"output): {len(grid) / fitness.seconds:.1f} evaluations/s per core, "
+              f"{seconds / fitness.seconds:.1f}x the full evaluation")  # fmt: skip
         # A network whose every edge reaches an output gains nothing from leaving out the
         # |delta w| sums: its plastic rewards need every edge's trace and update anyway.
         split = zip(full.per_network, fitness.per_network, kept, strict=True)

@@ -271,9 +271,10 @@ def _think_block(
 
 @njit(**_LEAF_JIT)  # not inlined: one copy of its code, not seven in each kernel
 def _iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo):
-    """``lanes_iteration`` for ``_think_block_grouped``'s seven iterations, a call each:
-    inlined at all seven (and ``_think_block``, which inlines them, compiled twice), they
-    made the kernels' first compile about 6x as long, for no faster iterations."""
+    """``lanes_iteration`` for ``_think_block_grouped``'s seven iterations, a call each.
+    Inlined at all seven, in ``_think_block`` (which inlines ``_think_block_grouped`` and
+    is compiled twice), it made the kernels' first compile about 6x as long, and the
+    iterations no faster."""
     lanes_iteration(ops, meta, W, wo, X, xo, Y, yo, FX, FY, fo)
 
 
